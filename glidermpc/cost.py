@@ -1,0 +1,63 @@
+"""The problem's integral cost as a quadratic form on a discretisation's variables z."""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["QuadraticCost"]
+
+
+class QuadraticCost:
+    """cost(z) = 1/2 (z - z_nom)' P (z - z_nom), split into the free and the fixed part.
+
+    The fixed part (the terms of fixed controls) is a constant of the problem: ``cost`` leaves
+    it out and ``cost_fixed`` gives it.
+
+    Parameters
+    ----------
+    disc : Discretization
+        Supplies the layout, ``control_mass`` and ``state_weights``.
+    """
+
+    def __init__(self, disc):
+        prob = disc.problem
+        nu = disc.n_u
+        free = np.zeros(nu, bool)
+        free[list(prob.free_controls)] = True
+        self.R_free = np.where(free, prob.R, 0.0)
+        self.R_fixed = np.where(free, 0.0, prob.R)
+        Pu = sp.kron(disc.control_mass, sp.diags(self.R_free))
+        self._Pu_fixed = sp.kron(disc.control_mass, sp.diags(self.R_fixed)).tocsc()
+        Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
+        self.P = sp.block_diag([Px, Pu], format="csc")
+        self.z_nom = disc.pack(prob.x_track, np.broadcast_to(prob.u_nom, (disc.n_unodes, nu)))
+        self.n_x_vars = disc.n_nodes * disc.n_x
+        self.disc = disc
+
+    def value(self, z) -> float:
+        """The free part of the cost at ``z``."""
+        dz = z - self.z_nom
+        return 0.5 * float(dz @ (self.P @ dz))
+
+    def gradient(self, z) -> np.ndarray:
+        """Gradient of the free part of the cost at ``z``."""
+        return self.P @ (z - self.z_nom)
+
+    def fixed(self, z) -> float:
+        """The constant part of the cost from the fixed controls at ``z``."""
+        du = z[self.n_x_vars:] - self.z_nom[self.n_x_vars:]
+        return 0.5 * float(du @ (self._Pu_fixed @ du))
+
+    def terms(self, z) -> dict:
+        """The cost split by control and state component, each 1/2 ∫ R_j (u_j - u_nom_j)^2 dt."""
+        disc = self.disc
+        X, U = disc.unpack(z - self.z_nom)
+        M = disc.control_mass
+        out = {}
+        prob = disc.problem
+        for j, name in enumerate(disc.model.control_names):
+            out[name] = 0.5 * prob.R[j] * float(U[:, j] @ (M @ U[:, j]))
+        for i, name in enumerate(disc.model.state_names):
+            if prob.Q[i] > 0:
+                out[f"track_{name}"] = 0.5 * prob.Q[i] * float(disc.state_weights @ X[:, i] ** 2)
+        return out

@@ -1,0 +1,254 @@
+"""QP solvers behind one interface: ``solve(data, warm) -> QPSolution``.
+
+* ``osqp``: set up once with the fixed pattern, then only values are updated and the solve
+  is warm-started from the previous primal and dual solution.
+* ``clarabel``: an interior-point method, rebuilt each solve; robust and accurate.
+* ``cvxpy``: states the same QP in cvxpy (for cross-checks, and for users' extra constraints).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["QPSolution", "OSQPBackend", "ClarabelBackend", "CvxpyBackend", "BACKENDS", "make_backend",
+           "OSQP_SETTINGS"]
+
+#: OSQP settings. Its defaults (eps 1e-3, no polishing) leave errors far above the SCP's
+#: step tolerance (1e-6 on scaled variables), which would stall the ratio test; so the
+#: tolerances are tight and the solution is polished to the exact active set.
+OSQP_SETTINGS = dict(
+    eps_abs=1e-8,               # absolute primal/dual residual tolerance
+    eps_rel=1e-8,               # relative residual tolerance
+    eps_prim_inf=1e-9,          # primal infeasibility tolerance
+    eps_dual_inf=1e-9,          # dual infeasibility tolerance
+    max_iter=20000,             # ADMM iterations before giving up
+    polish=True,                # refine to the exact active set (accurate steps and duals)
+    polish_refine_iter=5,       # iterative refinement steps of the polish
+    adaptive_rho=True,          # let OSQP retune its penalty
+    check_termination=10,       # test convergence every 10 ADMM iterations
+    verbose=False,
+)
+
+
+@dataclass
+class QPSolution:
+    """Outcome of one QP solve.
+
+    Attributes
+    ----------
+    ok : bool
+        True when the solver reports an optimal (or polished) solution.
+    x : ndarray or None
+        Primal solution.
+    y : ndarray or None
+        Dual solution, one per row of A, sign convention: Lagrangian + y'(A x).
+    status : str
+        The solver's own status text.
+    iterations : int
+        Solver iterations.
+    time_s : float
+        Wall time of the solve [s].
+    """
+
+    ok: bool
+    x: np.ndarray | None
+    y: np.ndarray | None
+    status: str
+    iterations: int
+    time_s: float
+
+
+class OSQPBackend:
+    """OSQP, set up once on the first QP and then updated and warm-started.
+
+    Parameters
+    ----------
+    settings : dict, optional
+        Overrides of :data:`OSQP_SETTINGS`.
+    """
+
+    name = "osqp"
+
+    def __init__(self, settings: dict | None = None):
+        self.settings = {**OSQP_SETTINGS, **(settings or {})}
+        self._solver = None
+        self._n_setups = 0
+
+    @property
+    def setups(self) -> int:
+        """How many times OSQP has been set up (1 while the pattern is fixed)."""
+        return self._n_setups
+
+    def solve(self, data, warm=None) -> QPSolution:
+        """Solve ``data``; warm-start from ``warm = (x, y)`` when given.
+
+        Parameters
+        ----------
+        data : QPData
+            The QP.
+        warm : tuple, optional
+            Primal and dual start.
+        """
+        import osqp
+
+        t0 = time.perf_counter()
+        l = np.where(np.isinf(data.l), -osqp.constant("OSQP_INFTY"), data.l)
+        u = np.where(np.isinf(data.u), osqp.constant("OSQP_INFTY"), data.u)
+        if self._solver is None:
+            self._solver = osqp.OSQP()
+            self._solver.setup(data.P, data.q, data.A, l, u, **self.settings)
+            self._n_setups += 1
+        else:
+            self._solver.update(q=data.q, l=l, u=u, Px=data.P.data, Ax=data.A.data)
+        if warm is not None and warm[0] is not None:
+            self._solver.warm_start(x=warm[0], y=warm[1])
+        res = self._solver.solve()
+        status = res.info.status
+        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        return QPSolution(ok, res.x if ok else None, res.y if ok else None, status, int(res.info.iter),
+                          time.perf_counter() - t0)
+
+
+def _split_rows(data):
+    """Rows as Clarabel's cones: equalities (l == u) first, then finite one-sided inequalities."""
+    A = data.A.tocsr()
+    eq = np.flatnonzero(data.l == data.u)
+    up = np.flatnonzero((data.l != data.u) & np.isfinite(data.u))
+    lo = np.flatnonzero((data.l != data.u) & np.isfinite(data.l))
+    blocks = sp.vstack([A[eq], A[up], -A[lo]], format="csc")
+    b = np.concatenate([data.u[eq], data.u[up], -data.l[lo]])
+    return blocks, b, eq, up, lo
+
+
+class ClarabelBackend:
+    """Clarabel's interior-point method; robust and accurate, set up each solve.
+
+    Parameters
+    ----------
+    settings : dict, optional
+        Clarabel settings by attribute name (e.g. ``tol_gap_abs``).
+    """
+
+    name = "clarabel"
+
+    def __init__(self, settings: dict | None = None):
+        self.settings = {"verbose": False, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10,
+                         "tol_feas": 1e-10, "max_iter": 200, **(settings or {})}
+
+    def solve(self, data, warm=None) -> QPSolution:
+        """Solve ``data`` (``warm`` is ignored: interior-point methods start inside).
+
+        Parameters
+        ----------
+        data : QPData
+            The QP.
+        warm : tuple, optional
+            Ignored.
+        """
+        import clarabel
+
+        t0 = time.perf_counter()
+        A, b, eq, up, lo = _split_rows(data)
+        settings = clarabel.DefaultSettings()
+        for k, v in self.settings.items():
+            setattr(settings, k, v)
+        cones = [clarabel.ZeroConeT(eq.size), clarabel.NonnegativeConeT(up.size + lo.size)]
+        sol = clarabel.DefaultSolver(data.P, data.q, A, b, cones, settings).solve()
+        status = str(sol.status)
+        ok = status.endswith("Solved") or status.endswith("AlmostSolved")
+        x = np.asarray(sol.x) if ok else None
+        y = None
+        if ok:
+            z = np.asarray(sol.z)
+            y = np.zeros(data.A.shape[0])
+            y[eq] += z[:eq.size]
+            y[up] += z[eq.size:eq.size + up.size]
+            y[lo] -= z[eq.size + up.size:]
+        return QPSolution(ok, x, y, status, int(sol.iterations), time.perf_counter() - t0)
+
+
+class CvxpyBackend:
+    """The same QP stated in cvxpy, solved by Clarabel through cvxpy.
+
+    Parameters
+    ----------
+    solver : str
+        The cvxpy solver name. Default ``"CLARABEL"``.
+    extra_constraints : callable, optional
+        ``extra_constraints(x) -> list`` of cvxpy constraints on the QP variable ``x``.
+    """
+
+    name = "cvxpy"
+
+    def __init__(self, solver: str = "CLARABEL", extra_constraints=None):
+        self.solver = solver
+        self.extra_constraints = extra_constraints
+
+    def solve(self, data, warm=None) -> QPSolution:
+        """Solve ``data`` with cvxpy.
+
+        Parameters
+        ----------
+        data : QPData
+            The QP.
+        warm : tuple, optional
+            Ignored.
+        """
+        import cvxpy as cp
+
+        t0 = time.perf_counter()
+        n = data.P.shape[0]
+        x = cp.Variable(n)
+        Pfull = (data.P + data.P.T - sp.diags(data.P.diagonal())).tocsc()
+        A = data.A.tocsr()
+        eq = data.l == data.u
+        up = ~eq & np.isfinite(data.u)
+        lo = ~eq & np.isfinite(data.l)
+        cons = []
+        if eq.any():
+            cons.append(A[eq] @ x == data.u[eq])
+        if up.any():
+            cons.append(A[up] @ x <= data.u[up])
+        if lo.any():
+            cons.append(A[lo] @ x >= data.l[lo])
+        if self.extra_constraints is not None:
+            cons += list(self.extra_constraints(x))
+        prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(Pfull)) + data.q @ x), cons)
+        try:
+            prob.solve(solver=self.solver)
+        except cp.error.SolverError as exc:
+            return QPSolution(False, None, None, f"solver error: {exc}", 0, time.perf_counter() - t0)
+        ok = prob.status in ("optimal", "optimal_inaccurate") and x.value is not None
+        y = None
+        if ok:
+            y = np.zeros(A.shape[0])
+            k = 0
+            for mask, sign in ((eq, 1.0), (up, 1.0), (lo, -1.0)):
+                if mask.any():
+                    y[mask] += sign * np.asarray(cons[k].dual_value)
+                    k += 1
+        stats = prob.solver_stats
+        iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
+        return QPSolution(ok, np.asarray(x.value) if ok else None, y, prob.status, iters,
+                          time.perf_counter() - t0)
+
+
+BACKENDS = {"osqp": OSQPBackend, "clarabel": ClarabelBackend, "cvxpy": CvxpyBackend}
+
+
+def make_backend(name: str, **options):
+    """A fresh backend by name: one of ``osqp``, ``clarabel``, ``cvxpy``.
+
+    Parameters
+    ----------
+    name : str
+        Backend name.
+    **options
+        Passed to the backend's constructor.
+    """
+    if name not in BACKENDS:
+        raise ValueError(f"solver must be one of {sorted(BACKENDS)}, got {name!r}")
+    return BACKENDS[name](**options)

@@ -1,0 +1,468 @@
+"""Sequential convex programming: linearise, solve a trust-region QP, accept or reject, repeat.
+
+The engine knows nothing about gliders: a problem on a model with f and Jacobians, a
+transcription and a QP backend are all it needs. Use :func:`solve` for the functional front,
+or drive :class:`SCPSolver` with :meth:`~SCPSolver.step` to watch it work.
+"""
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from .cost import QuadraticCost
+from .discretize import MultipleShooting
+from .problem import OptimalControlProblem
+from .qp import TrustRegionQP, make_backend
+
+__all__ = ["SCPStatus", "SCPSettings", "SCPSolver", "IterationRecord", "ITERATION_COLUMNS",
+           "update_trust_region", "solve", "format_iteration_header", "format_iteration"]
+
+
+class SCPStatus(enum.Enum):
+    """Where the SCP loop stands."""
+
+    RUNNING = "running"
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    INFEASIBLE = "infeasible"
+    SOLVER_FAILED = "solver_failed"
+
+
+@dataclass(frozen=True)
+class SCPSettings:
+    """Tuning of the SCP loop. Radii and tolerances apply to variables scaled by the model.
+
+    Parameters
+    ----------
+    max_iterations : int
+        SCP iterations before giving up.
+    radius0 : float
+        Initial trust radius.
+    radius_min, radius_max : float
+        Limits of the trust radius.
+    rho_accept, rho_shrink, rho_grow : float
+        Thresholds of the ratio of actual to predicted merit reduction.
+    shrink, grow : float
+        Factors applied to the radius.
+    penalty : float
+        Initial weight of the L1 penalty on scaled defects.
+    penalty_max : float
+        Largest penalty before a problem is called infeasible.
+    tol_step : float
+        Converged when the scaled step's infinity norm is below this.
+    tol_defect : float
+        ... and the scaled defects' infinity norm is below this.
+    tol_cost : float
+        ... or when the predicted merit reduction is below ``tol_cost * (1 + |merit|)``.
+    max_qp_failures : int
+        Consecutive failed QPs (each retried with a smaller radius) before SOLVER_FAILED.
+    second_order_correction : bool
+        When a step's ratio is poor, solve the same QP once more with the step's second-order
+        defect error on the right-hand side, and keep the better of the two steps.
+    second_order : bool
+        Add the curvature of the dynamics, weighted by the last QP's duals and made convex, to
+        the subproblem (an SQP-like step; much faster convergence on long horizons).
+    verbose : bool
+        Print the iteration table while solving.
+    """
+
+    max_iterations: int = 50     # SCP iterations before the loop stops with MAX_ITERATIONS
+    radius0: float = 1.0         # initial trust radius (scaled step; proximal weight 1/radius^2)
+    radius_min: float = 1e-9     # radius below which the loop stops (SOLVER_FAILED: no progress)
+    radius_max: float = 1e3      # largest trust radius
+    rho_accept: float = 1e-4     # accept a step when actual/predicted merit reduction exceeds this
+    rho_shrink: float = 0.25     # below this ratio the radius shrinks
+    rho_grow: float = 0.75       # above this ratio, with the step on the boundary, the radius grows
+    shrink: float = 0.3          # radius factor on shrinking
+    grow: float = 3.0            # radius factor on growing
+    penalty: float = 1e3         # L1 weight on scaled defects, per unit of normalised cost
+    penalty_max: float = 1e9     # largest penalty before a problem is called infeasible
+    tol_step: float = 1e-7       # convergence: inf-norm of the scaled step
+    tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
+    tol_cost: float = 1e-12      # convergence: predicted merit reduction relative to 1 + |merit|
+    max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
+    second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
+    second_order: bool = True    # add the dynamics' curvature, weighted by the QP duals, to the QP
+    verbose: bool = False        # print the iteration table
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("verbose", "second_order", "second_order_correction"):
+                continue
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"SCPSettings.{f.name} must be finite and > 0, got {v!r}")
+        if not (0 < self.rho_accept <= self.rho_shrink < self.rho_grow < 1):
+            raise ValueError("SCPSettings needs 0 < rho_accept <= rho_shrink < rho_grow < 1")
+        if not (0 < self.shrink < 1 < self.grow):
+            raise ValueError("SCPSettings needs 0 < shrink < 1 < grow")
+        if not self.radius_min <= self.radius0 <= self.radius_max:
+            raise ValueError("SCPSettings needs radius_min <= radius0 <= radius_max")
+
+
+def update_trust_region(rho: float, radius: float, s: SCPSettings):
+    """The trust-region rule: returns ``(new_radius, accept)``.
+
+    A poor ratio of actual to predicted reduction rejects the step and shrinks the region; a
+    fair one accepts and shrinks; a good one accepts and grows.
+    """
+    if rho < s.rho_accept:
+        return max(s.shrink * radius, s.radius_min * 0.1), False
+    if rho < s.rho_shrink:
+        return max(s.shrink * radius, s.radius_min * 0.1), True
+    if rho > s.rho_grow:
+        return min(s.grow * radius, s.radius_max), True
+    return radius, True
+
+
+@dataclass
+class IterationRecord:
+    """One row of the iteration table."""
+
+    iteration: int
+    cost: float
+    defect: float
+    virtual_control: float
+    radius: float
+    rho: float
+    step: float
+    accepted: bool
+    penalty: float
+    qp_iterations: int
+    linearize_s: float
+    assemble_s: float
+    qp_s: float
+
+
+@dataclass(frozen=True)
+class Column:
+    """A column of the iteration table: the record field, its header and its format."""
+
+    field: str
+    header: str
+    fmt: str
+
+
+#: The iteration table, declared as data: printing and the history both follow it.
+ITERATION_COLUMNS = (
+    Column("iteration", "iter", "{:>4d}"),
+    Column("cost", "cost", "{:>13.6e}"),
+    Column("defect", "defect", "{:>9.2e}"),
+    Column("virtual_control", "vc", "{:>9.2e}"),
+    Column("radius", "radius", "{:>9.2e}"),
+    Column("rho", "ratio", "{:>8.3f}"),
+    Column("step", "step", "{:>9.2e}"),
+    Column("accepted", "ok", "{!s:>5}"),
+    Column("qp_iterations", "qp_it", "{:>6d}"),
+    Column("qp_s", "qp_ms", "{:>7.2f}"),
+)
+
+
+def format_iteration_header() -> str:
+    """The iteration table's header line."""
+    widths = [len(c.fmt.format(0 if "d" in c.fmt else (True if "!s" in c.fmt else 0.0)))
+              for c in ITERATION_COLUMNS]
+    return " ".join(f"{c.header:>{w}}" for c, w in zip(ITERATION_COLUMNS, widths))
+
+
+def format_iteration(rec: IterationRecord) -> str:
+    """One iteration as a table line.
+
+    Parameters
+    ----------
+    rec : IterationRecord
+        The record.
+    """
+    out = []
+    for c in ITERATION_COLUMNS:
+        v = getattr(rec, c.field)
+        out.append(c.fmt.format(v * 1e3 if c.field == "qp_s" else v))
+    return " ".join(out)
+
+
+@dataclass
+class SCPCounters:
+    """Work counters of one solve."""
+
+    iterations: int = 0
+    accepted: int = 0
+    rejected: int = 0
+    qp_failures: int = 0
+    qp_iterations: int = 0
+    penalty_raises: int = 0
+    corrections: int = 0
+    linearize_s: float = 0.0
+    assemble_s: float = 0.0
+    qp_s: float = 0.0
+
+
+class SCPSolver:
+    """The SCP loop as a state machine (in the manner of scipy's ``OdeSolver``).
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem.
+    guess : tuple of ndarray
+        Initial states ``(n_nodes, n_x)`` and controls ``(n_unodes, n_u)`` on the
+        discretisation's nodes. They are moved into the bounds first.
+    transcription : MultipleShooting or other transcription, optional
+        Default multiple shooting with first-order hold.
+    solver : str or backend, optional
+        ``"osqp"`` (default), ``"clarabel"``, ``"cvxpy"``, or a backend object.
+    settings : SCPSettings, optional
+        Tuning.
+    discretization : Discretization, optional
+        A discretisation already bound to ``problem`` (reused by receding-horizon control).
+
+    Attributes
+    ----------
+    status : SCPStatus
+        RUNNING until the loop ends.
+    message : str
+        Why it ended.
+    z : ndarray
+        The current iterate (states and controls stacked).
+    history : list of IterationRecord
+        One record per iteration.
+    """
+
+    def __init__(self, problem, guess, transcription=None, solver="osqp", settings=None,
+                 discretization=None):
+        if not isinstance(problem, OptimalControlProblem):
+            raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
+        self.problem = problem
+        self.settings = settings if settings is not None else SCPSettings()
+        if not isinstance(self.settings, SCPSettings):
+            raise TypeError("settings must be an SCPSettings")
+        self.transcription = transcription if transcription is not None else MultipleShooting()
+        self.disc = discretization if discretization is not None else self.transcription.discretize(problem)
+        self.cost = QuadraticCost(self.disc)
+        self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty)
+        self.backend = make_backend(solver) if isinstance(solver, str) else solver
+        X, U = guess
+        X = np.asarray(X, dtype=float)
+        U = np.asarray(U, dtype=float)
+        if X.shape != (self.disc.n_nodes, self.disc.n_x) or U.shape != (self.disc.n_unodes, self.disc.n_u):
+            raise ValueError(f"guess must be states of shape {(self.disc.n_nodes, self.disc.n_x)} and controls "
+                             f"of shape {(self.disc.n_unodes, self.disc.n_u)}, got {X.shape} and {U.shape}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            raise ValueError("guess must be finite")
+        self.z = self.qp.project(self.disc.pack(X, U))
+        Xp = self.disc.unpack(self.z)[0]
+        if np.any(Xp[:, problem.model.speed_index] <= 0):
+            raise ValueError("guess must keep the speed V > 0 at every node")
+        self.radius = self.settings.radius0
+        self.penalty = self.settings.penalty
+        self.status = SCPStatus.RUNNING
+        self.message = "running"
+        self.history: list[IterationRecord] = []
+        self.counters = SCPCounters()
+        self.duals = None
+        self._warm = None
+        self._consecutive_failures = 0
+        self._t_start = time.perf_counter()
+        self.solve_time_s = 0.0
+        self.c = self._defects(self.z)
+        self.merit = self._merit(self.z, self.c)
+        if self.settings.verbose:
+            print(format_iteration_header())
+
+    # -- helpers ------------------------------------------------------------------
+    def _defects(self, z):
+        X, U = self.disc.unpack(z)
+        with np.errstate(all="ignore"):
+            return self.disc.constraints(X, U, jacobian=False)[0]
+
+    def _merit(self, z, c):
+        return self.qp.merit(z, c)
+
+    @property
+    def defect_norm(self) -> float:
+        """Infinity norm of the scaled defects at the current iterate."""
+        return float(np.abs(self.c / self.qp.c_scale).max()) if self.c.size else 0.0
+
+    def _finish(self, status, message):
+        self.status = status
+        self.message = message
+        self.solve_time_s = time.perf_counter() - self._t_start
+
+    def _set_penalty(self, penalty):
+        self.penalty = penalty
+        self.qp.set_penalty(penalty)
+        self.merit = self._merit(self.z, self.c)
+        self.counters.penalty_raises += 1
+
+    # -- the loop -----------------------------------------------------------------
+    def step(self) -> SCPStatus:
+        """Run one SCP iteration; returns the status afterwards."""
+        if self.status is not SCPStatus.RUNNING:
+            raise RuntimeError(f"the solver has finished ({self.status.value}); make a new one")
+        s = self.settings
+        disc = self.disc
+        t0 = time.perf_counter()
+        X, U = disc.unpack(self.z)
+        c, jac = disc.constraints(X, U, jacobian=True)
+        t1 = time.perf_counter()
+        curvature = None
+        if self.settings.second_order and self.duals is not None:
+            curvature = disc.lagrangian_hessian(X, U, self.duals)
+        data = self.qp.data(self.z, c, jac, self.radius, curvature)
+        t2 = time.perf_counter()
+        sol = self.backend.solve(data, self._warm)
+        t3 = time.perf_counter()
+        cnt = self.counters
+        cnt.iterations += 1
+        cnt.linearize_s += t1 - t0
+        cnt.assemble_s += t2 - t1
+        cnt.qp_s += sol.time_s
+        cnt.qp_iterations += sol.iterations
+        it = cnt.iterations
+        if not sol.ok:
+            cnt.qp_failures += 1
+            self._consecutive_failures += 1
+            self._warm = None
+            self.radius = max(self.radius * s.shrink, s.radius_min * 0.1)
+            self._record(it, np.nan, np.nan, False, np.nan, sol, t1 - t0, t2 - t1)
+            if self._consecutive_failures >= s.max_qp_failures:
+                self._finish(SCPStatus.SOLVER_FAILED,
+                             f"the QP solver failed {self._consecutive_failures} times in a row "
+                             f"(last status: {sol.status})")
+            elif it >= s.max_iterations:
+                self._finish(SCPStatus.MAX_ITERATIONS, f"stopped after {it} iterations")
+            return self.status
+        self._consecutive_failures = 0
+        z_new, c_new, nu, rho, predicted, step_norm = self._trial(sol)
+        if s.second_order_correction and rho < s.rho_grow and c_new is not None:
+            # re-solve with the defects' second-order error moved to the right-hand side
+            error = c_new - (c + self.qp.jacobian_times(jac, z_new - self.z))
+            data.l[:self.qp.n_c] = data.u[:self.qp.n_c] = -(c + error) / self.qp.c_scale
+            sol2 = self.backend.solve(data, (sol.x, sol.y))
+            cnt.qp_s += sol2.time_s
+            cnt.qp_iterations += sol2.iterations
+            if sol2.ok:
+                trial2 = self._trial(sol2)
+                if trial2[3] > rho:
+                    z_new, c_new, nu, rho, predicted, step_norm = trial2
+                    sol = sol2
+                    cnt.corrections += 1
+        self.radius, accepted = update_trust_region(rho, self.radius, s)
+        if accepted:
+            self.z, self.c = z_new, c_new
+            self.merit = self._merit(self.z, self.c)
+            self._warm = (sol.x, sol.y)
+            self.duals = sol.y[:self.qp.n_c] / self.qp.c_scale
+            cnt.accepted += 1
+        else:
+            cnt.rejected += 1
+        self._record(it, rho, step_norm, accepted, float(np.abs(nu).max()) if nu.size else 0.0, sol,
+                     t1 - t0, t2 - t1)
+        self._check_convergence(step_norm, predicted, s.tol_cost * (1.0 + abs(self.merit)), accepted, sol)
+        return self.status
+
+    def _trial(self, sol):
+        """The step of a QP solution: new point, its defects, ratio and predicted reduction."""
+        s = self.settings
+        dz, nu = self.qp.step(sol.x)
+        z_new = self.qp.project(self.z + dz)
+        step_norm = float(np.abs(dz / self.qp.z_scale).max())
+        predicted = self.merit - self.qp.model_merit(z_new, nu)
+        X_new = self.disc.unpack(z_new)[0]
+        c_new = None
+        actual = -np.inf
+        if np.all(np.isfinite(X_new)) and np.all(X_new[:, self.problem.model.speed_index] > 0):
+            c_new = self._defects(z_new)
+            if np.all(np.isfinite(c_new)):
+                actual = self.merit - self._merit(z_new, c_new)
+            else:
+                c_new = None
+        tiny = s.tol_cost * (1.0 + abs(self.merit))
+        if predicted <= tiny:
+            rho = 1.0 if actual >= -tiny else -1.0
+        else:
+            rho = actual / predicted
+        return z_new, c_new, nu, rho, predicted, step_norm
+
+    def _record(self, it, rho, step_norm, accepted, vc, sol, lin, asm):
+        rec = IterationRecord(it, self.cost.value(self.z), self.defect_norm, vc, self.radius, rho,
+                              step_norm, accepted, self.penalty, sol.iterations, lin, asm, sol.time_s)
+        self.history.append(rec)
+        if self.settings.verbose:
+            print(format_iteration(rec))
+
+    def _check_convergence(self, step_norm, predicted, tiny, accepted, sol):
+        s = self.settings
+        stationary = step_norm <= s.tol_step or predicted <= tiny
+        if stationary and accepted:
+            if self.defect_norm <= s.tol_defect:
+                self._finish(SCPStatus.CONVERGED,
+                             f"converged in {self.counters.iterations} iterations "
+                             f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
+                return
+            y = np.abs(sol.y[:self.qp.n_c]) if sol.y is not None else np.zeros(1)
+            if self.penalty < s.penalty_max and y.max() >= 0.5 * self.penalty:
+                self._set_penalty(min(10.0 * self.penalty, s.penalty_max))
+            else:
+                worst = self.worst_violation()
+                self._finish(SCPStatus.INFEASIBLE,
+                             f"infeasible: the dynamics cannot be met within the bounds; least violation "
+                             f"{worst['value']:.3g} {worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
+                return
+        if self.radius < s.radius_min:
+            self._finish(SCPStatus.SOLVER_FAILED,
+                         f"no progress: the trust region collapsed to {self.radius:.1e} "
+                         f"(defect {self.defect_norm:.1e})")
+        elif self.counters.iterations >= s.max_iterations and self.status is SCPStatus.RUNNING:
+            self._finish(SCPStatus.MAX_ITERATIONS,
+                         f"stopped after {self.counters.iterations} iterations "
+                         f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
+
+    def worst_violation(self) -> dict:
+        """The largest remaining defect: its state, unit, time and value."""
+        disc, model = self.disc, self.problem.model
+        c = np.abs(self.c / self.qp.c_scale).reshape(-1, disc.n_x)
+        k, i = np.unravel_index(int(np.argmax(c)), c.shape)
+        raw = np.abs(self.c).reshape(-1, disc.n_x)
+        return {"state": model.state_names[i], "unit": model.state_units[i],
+                "t": float(disc.t[min(k + 1, disc.n_nodes - 1)]), "value": float(raw[k, i]),
+                "max_by_state": {n: float(raw[:, j].max()) for j, n in enumerate(model.state_names)}}
+
+    def run(self) -> SCPStatus:
+        """Step until the loop ends; returns the final status."""
+        while self.status is SCPStatus.RUNNING:
+            self.step()
+        return self.status
+
+    @property
+    def X(self):
+        """Current node states."""
+        return self.disc.unpack(self.z)[0]
+
+    @property
+    def U(self):
+        """Current control nodes."""
+        return self.disc.unpack(self.z)[1]
+
+
+def solve(problem, guess, transcription=None, solver="osqp", settings=None):
+    """Solve ``problem`` by SCP from ``guess`` and return the finished :class:`SCPSolver`.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem.
+    guess : tuple of ndarray
+        Initial states and controls on the discretisation's nodes.
+    transcription : optional
+        Default :class:`~glidermpc.discretize.MultipleShooting`.
+    solver : str or backend
+        QP backend.
+    settings : SCPSettings, optional
+        Tuning.
+    """
+    s = SCPSolver(problem, guess, transcription=transcription, solver=solver, settings=settings)
+    s.run()
+    return s

@@ -1,0 +1,2 @@
+def solve_direct_shooting(*a, **k):
+    raise NotImplementedError

@@ -1,0 +1,244 @@
+"""Scenarios as TOML files, validated when loaded.
+
+A scenario file has the sections ``[scenario]``, ``[vehicle]``, ``[run]``, ``[pump]``,
+``[battery]``, ``[sensors.<channel>]``, ``[ocean]`` and ``[plant]``. Every key but the
+vehicle's names its unit in its suffix (``rate_max_ccps``, ``travel_max_in``, ``alpha_deg``,
+``noise_cm``...); values are converted to SI on loading. ``[vehicle]`` takes
+:class:`~glidermpc.params.GliderParams` field names with SI values. An unknown key, a known
+quantity with a unit it does not accept, a wrong type or a value below its minimum (a negative
+rate, say) raises ``ValueError`` naming the key.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from glidermpc.models import RigidBodyModel
+from glidermpc.params import GliderParams
+from glidermpc.steady import steady_glide, steady_state
+
+from .actuators import BatteryConfig, PumpConfig
+from .ocean import OceanConfig, unit_field
+from .plant import PlantConfig
+from .sensors import SensorsConfig
+
+__all__ = ["RunConfig", "Scenario", "load_scenario", "SCENARIO_DIR", "UNIT_SUFFIXES"]
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+
+#: For each SI unit, the key suffixes accepted in TOML files and their factor to SI.
+UNIT_SUFFIXES = {
+    "m": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "in": 0.0254},
+    "m/s": {"mps": 1.0, "cmps": 1e-2, "mmps": 1e-3, "inps": 0.0254},
+    "m^3": {"m3": 1.0, "l": 1e-3, "cc": 1e-6},
+    "m^3/s": {"m3ps": 1.0, "ccps": 1e-6},
+    "rad": {"rad": 1.0, "deg": math.pi / 180.0},
+    "rad/s": {"radps": 1.0, "degps": math.pi / 180.0},
+    "s": {"s": 1.0},
+    "kg": {"kg": 1.0, "g": 1e-3},
+    "kg/m^3": {"kgm3": 1.0},
+    "kg/m^4": {"kgm4": 1.0},
+    "1/s": {"ps": 1.0},
+    "1/Pa": {"ppa": 1.0},
+}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What is flown: the steady glides, where, for how long, with which flight-computer cycle."""
+
+    speed: float = unit_field(0.77, "m/s", "speed of the steady glides before and after", 1e-6)
+    alpha: float = unit_field(math.radians(4.3), "rad", "dive angle of attack; the climb uses -alpha")
+    xcm_trim: float = unit_field(0.0, "m", "centre of mass with the battery at zero")
+    z0: float = unit_field(20.0, "m", "initial depth", 0.0)
+    x0: float = unit_field(0.0, "m", "initial range")
+    cycle: float = unit_field(4.0, "s", "flight-computer cycle", 1e-6)
+    duration: float = unit_field(60.0, "s", "manoeuvre time tf", 0.0)
+    seed: int = unit_field(0, "int", "random seed of ocean and sensors", 0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete closed-loop setting (all SI)."""
+
+    name: str = "default"
+    description: str = ""
+    vehicle: GliderParams = field(default_factory=GliderParams)
+    run: RunConfig = field(default_factory=RunConfig)
+    pump: PumpConfig = field(default_factory=PumpConfig)
+    battery: BatteryConfig = field(default_factory=BatteryConfig)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    ocean: OceanConfig = field(default_factory=OceanConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+
+    @property
+    def model(self) -> RigidBodyModel:
+        """The nominal rigid-body model."""
+        return RigidBodyModel(self.vehicle)
+
+    def glide(self, which: str = "dive"):
+        """The steady glide at the start (``"dive"``) or the end (``"climb"``)."""
+        a = self.run.alpha if which == "dive" else -self.run.alpha
+        return steady_glide(self.model, self.run.speed, a)
+
+    def boundary_states(self):
+        """Model states (V, alpha, theta, q, W, Xcm) of the initial and final steady glides."""
+        return (steady_state(self.model, self.run.speed, self.run.alpha),
+                steady_state(self.model, self.run.speed, -self.run.alpha))
+
+    def check_reachable(self) -> None:
+        """Raise ValueError if pump or battery cannot reach either steady glide."""
+        ratio = self.battery.mass / self.vehicle.m
+        for which in ("dive", "climb"):
+            gl = self.glide(which)
+            vb = -gl.W / (self.vehicle.g * self.pump.rho_ref)
+            xb = (gl.Xcm - self.run.xcm_trim) / ratio
+            if not self.pump.volume_min <= vb <= self.pump.volume_max:
+                raise ValueError(f"scenario {self.name!r}: the {which} glide needs bladder {vb * 1e6:.1f} cc, "
+                                 f"outside pump.volume [{self.pump.volume_min * 1e6:.1f}, "
+                                 f"{self.pump.volume_max * 1e6:.1f}] cc")
+            if not self.battery.travel_min <= xb <= self.battery.travel_max:
+                raise ValueError(f"scenario {self.name!r}: the {which} glide needs battery {xb / 0.0254:.3f} in, "
+                                 f"outside battery.travel [{self.battery.travel_min / 0.0254:.3f}, "
+                                 f"{self.battery.travel_max / 0.0254:.3f}] in")
+
+
+def _build(cls, table, where: str):
+    """Build dataclass ``cls`` from a TOML table, converting units; errors name the key."""
+    if not isinstance(table, dict):
+        raise ValueError(f"{where} must be a table, got {type(table).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in table.items():
+        name = f"{where}.{key}"
+        if cls is GliderParams:
+            if key not in fields:
+                raise ValueError(f"unknown key {name!r} (vehicle keys are GliderParams fields, SI values: "
+                                 f"{sorted(fields)})")
+            values[key] = _plain(value, name, str if key == "pitch_damping" else float)
+            continue
+        fname, factor = _resolve(fields, key, name)
+        f = fields[fname]
+        unit = f.metadata.get("unit", "-")
+        if unit == "section":
+            values[fname] = _build(type(f.default), value, name)
+            continue
+        kind = {"int": int, "bool": bool, "str": str}.get(unit, float)
+        v = _plain(value, name, kind)
+        if kind is float:
+            v = v * factor
+            lo = f.metadata.get("min")
+            if lo is not None and v < lo:
+                raise ValueError(f"{name} = {value!r} is below its minimum ({lo} {unit}, SI): "
+                                 f"{f.metadata.get('doc', '')}")
+        elif kind is int and f.metadata.get("min") is not None and v < f.metadata["min"]:
+            raise ValueError(f"{name} = {value!r} is below its minimum {f.metadata['min']}")
+        values[fname] = v
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from exc
+
+
+def _resolve(fields, key, name):
+    for fname, f in fields.items():
+        unit = f.metadata.get("unit", "-")
+        if unit in UNIT_SUFFIXES:
+            if key.startswith(fname + "_") and key[len(fname) + 1:] in UNIT_SUFFIXES[unit]:
+                return fname, UNIT_SUFFIXES[unit][key[len(fname) + 1:]]
+        elif key == fname:
+            return fname, 1.0
+    for fname, f in fields.items():              # a known quantity with a wrong or missing unit
+        unit = f.metadata.get("unit", "-")
+        if unit in UNIT_SUFFIXES and (key == fname or key.startswith(fname + "_")):
+            ok = ", ".join(f"{fname}_{s}" for s in UNIT_SUFFIXES[unit])
+            raise ValueError(f"key {name!r} has a wrong or missing unit: {f.metadata.get('doc', '')} "
+                             f"is in {unit}; write one of {ok}")
+    known = []
+    for fname, f in fields.items():
+        unit = f.metadata.get("unit", "-")
+        known.append(f"{fname}_{next(iter(UNIT_SUFFIXES[unit]))}" if unit in UNIT_SUFFIXES else fname)
+    raise ValueError(f"unknown key {name!r}; known keys: {', '.join(known)}")
+
+
+def _plain(value, name, kind):
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return float(value)
+    if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if kind is bool and not isinstance(value, bool):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    if kind is str and not isinstance(value, str):
+        raise ValueError(f"{name} must be a string, got {value!r}")
+    return value
+
+
+_SECTIONS = {"vehicle": GliderParams, "run": RunConfig, "pump": PumpConfig, "battery": BatteryConfig,
+             "sensors": SensorsConfig, "ocean": OceanConfig, "plant": PlantConfig}
+
+
+def scenario_from_dict(data: dict, default_name: str = "scenario") -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML.
+
+    Parameters
+    ----------
+    data : dict
+        Parsed TOML.
+    default_name : str
+        Name used when ``[scenario] name`` is absent.
+    """
+    kwargs = {}
+    meta = data.get("scenario", {})
+    for key in meta:
+        if key not in ("name", "description"):
+            raise ValueError(f"unknown key 'scenario.{key}' (known: name, description)")
+    kwargs["name"] = _plain(meta.get("name", default_name), "scenario.name", str)
+    kwargs["description"] = _plain(meta.get("description", ""), "scenario.description", str)
+    for key, value in data.items():
+        if key == "scenario":
+            continue
+        if key not in _SECTIONS:
+            raise ValueError(f"unknown section {key!r}; known: scenario, {', '.join(_SECTIONS)}")
+        kwargs[key] = _build(_SECTIONS[key], value, key)
+    sc = Scenario(**kwargs)
+    if sc.pump.volume_min > sc.pump.volume_max:
+        raise ValueError("pump.volume_min is above pump.volume_max")
+    if sc.battery.travel_min > sc.battery.travel_max:
+        raise ValueError("battery.travel_min is above battery.travel_max")
+    sc.check_reachable()
+    return sc
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """Load a scenario by name (a file in :data:`SCENARIO_DIR`) or from a path.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        ``"report"``, ``"slocum-shallow"``, or a path to a ``.toml`` file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ValueError
+        On any invalid content, naming the offending key.
+    """
+    p = Path(name_or_path)
+    if not p.suffix:
+        p = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not p.exists():
+        known = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise FileNotFoundError(f"no scenario {str(name_or_path)!r} (shipped: {known})")
+    with open(p, "rb") as fh:
+        data = tomllib.load(fh)
+    return scenario_from_dict(data, default_name=p.stem)

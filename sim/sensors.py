@@ -1,0 +1,150 @@
+"""The glider's sensors: depth from pressure, pitch, bladder volume, battery position, speed.
+
+Each channel has its own period (sampled at the first flight-computer cycle at or after it is
+due), white noise, quantisation, an optional slow offset drift (a random walk), and injectable
+faults: missing samples, NaN values and stuck values. A channel that does not report this cycle
+is absent from the output dictionary. Values are SI: depth [m], pitch [rad], bladder volume
+[m^3], battery position [m], speed through water [m/s].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ocean import unit_field
+
+__all__ = ["ChannelConfig", "DepthSensor", "PitchSensor", "BladderSensor", "BatterySensor",
+           "SpeedSensor", "SensorsConfig", "Sensors", "CHANNELS"]
+
+#: Output channel names, in order.
+CHANNELS = ("depth", "pitch", "bladder_volume", "battery_position", "speed")
+
+
+def _channel(unit):
+    """Build a channel-config class whose noise, resolution and drift are in ``unit``."""
+
+    def fields(enabled, period, noise, resolution, drift):
+        return dict(
+            enabled=unit_field(enabled, "bool", "the channel exists"),
+            period=unit_field(period, "s", "sampling period (at most one sample per cycle)", 0.0),
+            noise=unit_field(noise, unit, "white-noise standard deviation", 0.0),
+            resolution=unit_field(resolution, unit, "quantisation step (0: none)", 0.0),
+            drift=unit_field(drift, unit, "offset random-walk std reached after one hour", 0.0),
+            p_missing=unit_field(0.0, "-", "probability a due sample is missing", 0.0),
+            p_nan=unit_field(0.0, "-", "probability a sample is NaN", 0.0),
+            p_stuck=unit_field(0.0, "-", "probability per sample that the value sticks", 0.0),
+            stuck_duration=unit_field(60.0, "s", "how long a stuck value stays stuck", 0.0),
+        )
+    return fields
+
+
+def _make(name, unit, doc, **defaults):
+    import dataclasses
+    spec = _channel(unit)(**defaults)
+    cls = dataclasses.make_dataclass(name, [(k, float if k not in ("enabled",) else bool, v)
+                                            for k, v in spec.items()], frozen=True)
+    cls.__doc__ = doc
+    cls.channel_unit = unit
+    cls.__module__ = __name__
+    return cls
+
+
+# REALISM.md: one depth sample per cycle, about 1 cm noise, 0.0028 bar (~2.8 cm) resolution, drift.
+DepthSensor = _make("DepthSensor", "m", "Depth from flight pressure [m].", enabled=True, period=4.0,
+                    noise=0.01, resolution=0.028, drift=0.01)
+# REALISM.md: pitch each cycle, 0.1 deg resolution, about 0.3 deg noise.
+PitchSensor = _make("PitchSensor", "rad", "Pitch from the attitude sensor [rad].", enabled=True,
+                    period=4.0, noise=math.radians(0.3), resolution=math.radians(0.1), drift=0.0)
+# REALISM.md: potentiometer, 0.1 cc steps, about 0.5 cc noise.
+BladderSensor = _make("BladderSensor", "m^3", "Bladder volume [m^3].", enabled=True, period=4.0,
+                      noise=0.5e-6, resolution=0.1e-6, drift=0.0)
+# REALISM.md: 0.0005 in steps.
+BatterySensor = _make("BatterySensor", "m", "Battery position [m].", enabled=True, period=4.0,
+                      noise=0.0005 * 0.0254, resolution=0.0005 * 0.0254, drift=0.0)
+# REALISM.md: optional ADCP, about 1 cm/s; off by default.
+SpeedSensor = _make("SpeedSensor", "m/s", "Speed through water (ADCP) [m/s].", enabled=False,
+                    period=4.0, noise=0.01, resolution=0.0, drift=0.0)
+ChannelConfig = (DepthSensor, PitchSensor, BladderSensor, BatterySensor, SpeedSensor)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """All sensor channels."""
+
+    depth: DepthSensor = unit_field(DepthSensor(), "section", "depth from pressure")
+    pitch: PitchSensor = unit_field(PitchSensor(), "section", "pitch")
+    bladder_volume: BladderSensor = unit_field(BladderSensor(), "section", "bladder volume")
+    battery_position: BatterySensor = unit_field(BatterySensor(), "section", "battery position")
+    speed: SpeedSensor = unit_field(SpeedSensor(), "section", "ADCP speed through water")
+
+
+class Sensors:
+    """Seeded sampling of the sensor channels.
+
+    Parameters
+    ----------
+    config : SensorsConfig
+    rng : numpy.random.Generator or int or None
+    """
+
+    def __init__(self, config: SensorsConfig = SensorsConfig(), rng=None):
+        self.config = config
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self.next_due = {c: 0.0 for c in CHANNELS}
+        self.offset = {c: 0.0 for c in CHANNELS}
+        self.stuck_until = {c: -math.inf for c in CHANNELS}
+        self.last = {c: None for c in CHANNELS}
+        self.counts = {c: {"samples": 0, "missing": 0, "nan": 0, "stuck": 0} for c in CHANNELS}
+        self._t_last = 0.0
+
+    def sample(self, t: float, truth: dict) -> dict:
+        """Sample every channel due at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        truth : dict
+            True values by channel name (SI).
+
+        Returns
+        -------
+        dict
+            Channel name -> measured value (float, possibly NaN), for channels that reported.
+        """
+        dt = max(t - self._t_last, 0.0)
+        self._t_last = t
+        out = {}
+        for name in CHANNELS:
+            cfg = getattr(self.config, name)
+            if not cfg.enabled:
+                continue
+            if cfg.drift > 0 and dt > 0:      # random-walk offset: std drift after 3600 s
+                self.offset[name] += cfg.drift * math.sqrt(dt / 3600.0) * self.rng.normal()
+            if t + 1e-9 < self.next_due[name]:
+                continue
+            self.next_due[name] = max(self.next_due[name] + cfg.period, t + 1e-9) if cfg.period > 0 else t
+            cnt = self.counts[name]
+            cnt["samples"] += 1
+            draws = self.rng.random(3)
+            noise = self.rng.normal()
+            if draws[0] < cfg.p_missing:
+                cnt["missing"] += 1
+                continue
+            if t < self.stuck_until[name] and self.last[name] is not None:
+                cnt["stuck"] += 1
+                out[name] = self.last[name]
+                continue
+            value = truth[name] + self.offset[name] + cfg.noise * noise
+            if cfg.resolution > 0:
+                value = cfg.resolution * round(value / cfg.resolution)
+            if draws[1] < cfg.p_nan:
+                cnt["nan"] += 1
+                value = math.nan
+            elif draws[2] < cfg.p_stuck:
+                self.stuck_until[name] = t + cfg.stuck_duration
+            self.last[name] = value
+            out[name] = float(value)
+        return out

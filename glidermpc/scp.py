@@ -69,20 +69,20 @@ class SCPSettings:
         Print the iteration table while solving.
     """
 
-    max_iterations: int = 50     # SCP iterations before the loop stops with MAX_ITERATIONS
-    radius0: float = 1.0         # initial trust radius (scaled step; proximal weight 1/radius^2)
+    max_iterations: int = 100    # SCP iterations before the loop stops with MAX_ITERATIONS
+    radius0: float = 10.0        # initial trust radius (scaled step; proximal weight 1/radius^2)
     radius_min: float = 1e-9     # radius below which the loop stops (SOLVER_FAILED: no progress)
     radius_max: float = 1e3      # largest trust radius
     rho_accept: float = 1e-4     # accept a step when actual/predicted merit reduction exceeds this
     rho_shrink: float = 0.25     # below this ratio the radius shrinks
     rho_grow: float = 0.75       # above this ratio, with the step on the boundary, the radius grows
-    shrink: float = 0.3          # radius factor on shrinking
-    grow: float = 3.0            # radius factor on growing
+    shrink: float = 0.5          # radius factor on shrinking
+    grow: float = 2.0            # radius factor on growing
     penalty: float = 1e3         # L1 weight on scaled defects, per unit of normalised cost
     penalty_max: float = 1e9     # largest penalty before a problem is called infeasible
-    tol_step: float = 1e-7       # convergence: inf-norm of the scaled step
+    tol_step: float = 1e-6       # convergence: inf-norm of the scaled step
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
-    tol_cost: float = 1e-12      # convergence: predicted merit reduction relative to 1 + |merit|
+    tol_cost: float = 1e-9       # convergence: predicted merit reduction relative to 1 + |merit|
     max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
     second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
     second_order: bool = True    # add the dynamics' curvature, weighted by the QP duals, to the QP

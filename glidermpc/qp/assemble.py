@@ -104,6 +104,16 @@ class TrustRegionQP:
         n_blk = disc.n_x + disc.n_u
         self._hess_shape = (hr.size // (n_blk * n_blk), n_blk, n_blk)
         self._hess_scale = (self.z_scale[hr] * self.z_scale[hc]).reshape(self._hess_shape)
+        # Gershgorin split of the cost: Ps - diag(g) stays positive semidefinite, so diag(g)
+        # may be lent to the curvature blocks, which then keep the dynamics' negative curvature
+        # wherever the cost's own curvature covers it
+        Psym = (Ps + Ps.T - sp.diags(Ps.diagonal())).tocsr()
+        off = np.asarray(abs(Psym).sum(axis=1)).ravel() - np.abs(Psym.diagonal())
+        g = np.maximum(Psym.diagonal() - off, 0.0)
+        block_vars = hr.reshape(self._hess_shape)[:, :, 0]
+        self._lent = np.zeros(self._hess_shape)
+        idx = np.arange(n_blk)
+        self._lent[:, idx, idx] = g[block_vars]
         # the trust region is measured on the states, where the dynamics' nonlinearity shows;
         # controls act through the linearised dynamics and carry their own cost curvature
         self.trust_weights = np.ones(nz)
@@ -179,9 +189,9 @@ class TrustRegionQP:
         nc = self.n_c
         self.P.data[:] = self._P_base
         if curvature is not None:
-            H = curvature.reshape(self._hess_shape) * self._hess_scale
+            H = curvature.reshape(self._hess_shape) * self._hess_scale + self._lent
             w, V = np.linalg.eigh(H)
-            H = (V * np.maximum(w, 0.0)[:, None, :]) @ np.transpose(V, (0, 2, 1))
+            H = (V * np.maximum(w, 0.0)[:, None, :]) @ np.transpose(V, (0, 2, 1)) - self._lent
             np.add.at(self.P.data, self._hess_pos, H.ravel()[self._hess_upper])
         self.P.data[self._P_diag] += self.trust_weights / radius ** 2
         self._values[:jac_values.size] = jac_values * self._jac_factor

@@ -24,7 +24,7 @@ OSQP_SETTINGS = dict(
     eps_rel=1e-8,               # relative residual tolerance
     eps_prim_inf=1e-9,          # primal infeasibility tolerance
     eps_dual_inf=1e-9,          # dual infeasibility tolerance
-    max_iter=20000,             # ADMM iterations before giving up
+    max_iter=4000,              # ADMM iterations before handing the QP to Clarabel
     polish=True,                # refine to the exact active set (accurate steps and duals)
     polish_refine_iter=5,       # iterative refinement steps of the polish
     adaptive_rho=True,          # let OSQP retune its penalty
@@ -68,12 +68,16 @@ class OSQPBackend:
     ----------
     settings : dict, optional
         Overrides of :data:`OSQP_SETTINGS`.
+    fallback : bool
+        Hand a QP that OSQP cannot solve to Clarabel (counted in ``fallbacks``). Default True.
     """
 
     name = "osqp"
 
-    def __init__(self, settings: dict | None = None):
+    def __init__(self, settings: dict | None = None, fallback: bool = True):
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
+        self.fallback = fallback
+        self.fallbacks = 0
         self._solver = None
         self._n_setups = 0
 
@@ -107,7 +111,15 @@ class OSQPBackend:
             self._solver.warm_start(x=warm[0], y=warm[1])
         res = self._solver.solve()
         status = res.info.status
-        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        ok = status == "solved" and res.x is not None and np.all(np.isfinite(res.x))
+        if not ok and self.fallback:
+            # ADMM stalls on some badly conditioned subproblems (for example an infeasible
+            # request whose virtual controls stay large); the interior-point method does not
+            self.fallbacks += 1
+            sol = ClarabelBackend().solve(data)
+            sol.status = f"osqp {status}; clarabel {sol.status}"
+            sol.time_s = time.perf_counter() - t0
+            return sol
         return QPSolution(ok, res.x if ok else None, res.y if ok else None, status, int(res.info.iter),
                           time.perf_counter() - t0)
 

@@ -1,0 +1,46 @@
+"""Units at the edges: a schedule as columns in degrees, cm/s, cc/s and kg, named by unit."""
+from __future__ import annotations
+
+import numpy as np
+
+from .models import PointMassModel, RigidBodyModel
+from .units import net_mass_kg_from_W, pump_rate_ccps_from_U, pump_rate_ccps_from_UW
+
+__all__ = ["edge_columns"]
+
+
+def edge_columns(schedule) -> dict:
+    """Columns of ``schedule`` at its node times, each name carrying its unit.
+
+    Parameters
+    ----------
+    schedule : Schedule
+        The result to convert.
+
+    Returns
+    -------
+    dict
+        ``t_s, V_mps, gamma_deg, alpha_deg, pump_rate_ccps, net_mass_kg, x_m, z_m`` and, for
+        the rigid body, ``theta_deg, q_degps, Xcm_cm, xcm_rate_cmps``.
+    """
+    model, t, X = schedule.model, schedule.t, schedule.X
+    p = model.params
+    u = schedule.control_at(t)
+    pos = schedule.position()
+    gamma = model.flight_path_angle(X)
+    W = model.net_weight(X)
+    cols = {"t_s": t, "V_mps": X[:, 0], "gamma_deg": np.degrees(gamma)}
+    if isinstance(model, PointMassModel):
+        cols["alpha_deg"] = np.degrees(u[:, 0])
+        cols["pump_rate_ccps"] = pump_rate_ccps_from_U(u[:, 1], p)
+    elif isinstance(model, RigidBodyModel):
+        cols["alpha_deg"] = np.degrees(X[:, 1])
+        cols["theta_deg"] = np.degrees(X[:, 2])
+        cols["q_degps"] = np.degrees(X[:, 3])
+        cols["Xcm_cm"] = X[:, 5] * 100.0
+        cols["xcm_rate_cmps"] = u[:, 0] * 100.0
+        cols["pump_rate_ccps"] = pump_rate_ccps_from_UW(u[:, 1], p)
+    cols["net_mass_kg"] = net_mass_kg_from_W(W, p)
+    cols["x_m"] = pos[:, 0]
+    cols["z_m"] = pos[:, 1]
+    return {k: np.asarray(v, float) for k, v in cols.items()}

@@ -1,0 +1,98 @@
+"""Figures like the report's panels; matplotlib is imported only here."""
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+__all__ = ["plot_glide_polar", "plot_pullups"]
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path):
+    """Save atomically: render to a temporary file beside ``path``, then rename."""
+    folder = os.path.dirname(os.path.abspath(path))
+    ext = os.path.splitext(path)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def plot_glide_polar(path, V=0.77):
+    """Report fig. 2: steady-glide gamma and theta against alpha over -30..30 deg.
+
+    Parameters
+    ----------
+    path : str
+        PNG destination.
+    V : float
+        Speed [m/s].
+    """
+    from .models import PointMassModel
+    from .steady import glide_polar
+
+    plt = _figure()
+    alphas = np.radians(np.concatenate([np.linspace(-30, -0.25, 120), np.linspace(0.25, 30, 120)]))
+    pol = glide_polar(PointMassModel(), V, alphas)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for name, style in (("gamma", "-"), ("theta", "--")):
+        for side in (pol["alpha"] < 0, pol["alpha"] > 0):
+            ax.plot(np.degrees(pol["alpha"][side]), np.degrees(pol[name][side]), style, color="C0" if name == "gamma" else "C1",
+                    label=f"{name} [deg]" if side[0] else None)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("angle of attack alpha [deg]")
+    ax.set_ylabel("angle [deg]")
+    ax.set_title(f"Steady wings-level glides, V = {V:g} m/s")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_pullups(path, labelled):
+    """Report figs. 3-6 panels for point-mass pull-ups: pump rate, alpha, V, gamma, net mass, path.
+
+    Parameters
+    ----------
+    path : str
+        PNG destination.
+    labelled : list of (str, Schedule)
+        The schedules, each with a legend label.
+    """
+    plt = _figure()
+    fig, axes = plt.subplots(3, 2, figsize=(10, 10))
+    panels = [("pump_rate_ccps", "pump rate [cc/s]"), ("alpha_deg", "alpha [deg]"),
+              ("V_cmps", "V [cm/s]"), ("gamma_deg", "gamma [deg]"), ("net_mass_kg", "net buoyancy mass [kg]")]
+    for label, sched in labelled:
+        cols = sched.table()
+        cols["V_cmps"] = cols["V_mps"] * 100
+        for ax, (key, ylabel) in zip(axes.flat, panels):
+            ax.plot(cols["t_s"], cols[key], label=label)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+        axes.flat[5].plot(cols["x_m"], cols["z_m"], label=label)
+    ax = axes.flat[5]
+    ax.invert_yaxis()
+    ax.set_xlabel("range x [m]")
+    ax.set_ylabel("depth z [m]")
+    ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)

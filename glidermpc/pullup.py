@@ -1,0 +1,179 @@
+"""The glider pull-up: the report's problem, initial-guess strategies and the functional front.
+
+``solve_pullup(problem) -> Schedule`` runs SCP from the chosen strategy's guesses, keeps the
+best converged answer, flies it out with ``solve_ivp`` and reports which strategy found it.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .discretize import MultipleShooting
+from .models import PointMassModel
+from .params import SLOCUM_REPORT, GliderParams
+from .problem import OptimalControlProblem
+from .schedule import Schedule
+from .scp import SCPSettings, SCPSolver, SCPStatus
+
+__all__ = ["report_problem", "solve_pullup", "STRATEGIES", "REPORT_BC"]
+
+#: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
+REPORT_BC = {"V0": 0.77, "gamma0": math.radians(-12.7), "Wt0": 0.124,
+             "Vf": 0.77, "gammaf": math.radians(12.7), "Wtf": -0.124}
+
+#: Initial-guess strategies: the shapes each one tries, in order.
+STRATEGIES = {
+    "auto": ("dive-then-climb", "straight"),        # shaped guess; straight line if that fails
+    "dive-then-climb": ("dive-then-climb",),
+    "straight": ("straight",),
+    "multistart": ("dive-then-climb", "straight", "shallow-dive", "deep-dive"),  # keep the best
+}
+
+
+def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=None, Wt0=None, Vf=None,
+                   gammaf=None, Wtf=None, alpha_max=None, pump_max=None, fixed_pump=False,
+                   params: GliderParams = SLOCUM_REPORT, wt_bounds=None):
+    """The report's point-mass pull-up as an :class:`OptimalControlProblem`.
+
+    Parameters
+    ----------
+    tf : float
+        Final time [s].
+    r_alpha, r_u : float
+        Weights of alpha^2 and U^2 in the cost.
+    N : int
+        Intervals.
+    V0, gamma0, Wt0, Vf, gammaf, Wtf : float, optional
+        Boundary conditions [m/s, rad, m/s^2]; default the report's.
+    alpha_max : float, optional
+        Bound on |alpha| [rad] (stall margin).
+    pump_max : float, optional
+        Bound on |U| [m/s^3].
+    fixed_pump : bool
+        Hold U at the constant (Wtf - Wt0) / tf (the report's "alpha only" case).
+    params : GliderParams
+        Vehicle.
+    wt_bounds : tuple, optional
+        ``(lo, hi)`` bounds on Wt [m/s^2] (bladder volume).
+    """
+    bc = dict(REPORT_BC)
+    for key, value in (("V0", V0), ("gamma0", gamma0), ("Wt0", Wt0), ("Vf", Vf), ("gammaf", gammaf),
+                       ("Wtf", Wtf)):
+        if value is not None:
+            bc[key] = value
+    for key in ("alpha_max", "pump_max"):
+        v = {"alpha_max": alpha_max, "pump_max": pump_max}[key]
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{key} must be a finite number > 0, got {v!r}")
+    model = PointMassModel(params)
+    x0 = [bc["V0"], bc["gamma0"], bc["Wt0"]]
+    xf = [bc["Vf"], bc["gammaf"], bc["Wtf"]]
+    u_hi = [alpha_max if alpha_max else np.inf, pump_max if pump_max else np.inf]
+    fixed = {}
+    if fixed_pump:
+        if not (isinstance(tf, (int, float)) and math.isfinite(tf) and tf > 0):
+            raise ValueError(f"tf must be a finite number of seconds > 0, got {tf!r}")
+        fixed = {1: (bc["Wtf"] - bc["Wt0"]) / tf}
+    x_lo = x_hi = None
+    if wt_bounds is not None:
+        x_lo = [-np.inf, -np.inf, wt_bounds[0]]
+        x_hi = [np.inf, np.inf, wt_bounds[1]]
+    name = f"report tf={tf:g} Ralpha={r_alpha:g} RU={r_u:g}" + (" fixed pump" if fixed_pump else "")
+    return OptimalControlProblem(model=model, tf=tf, x0=x0, xf=xf, N=N, R=[r_alpha, r_u],
+                                 u_lo=[-u for u in u_hi], u_hi=u_hi, fixed_controls=fixed,
+                                 x_lo=x_lo, x_hi=x_hi, name=name)
+
+
+def _guess(shape, disc):
+    from .guess import dive_then_climb_guess, straight_line_guess
+
+    if shape == "straight":
+        return straight_line_guess(disc)
+    if shape == "dive-then-climb":
+        return dive_then_climb_guess(disc)
+    if shape == "shallow-dive":
+        return dive_then_climb_guess(disc, dive_deg=-35.0, speed_gain=1.4)
+    if shape == "deep-dive":
+        return dive_then_climb_guess(disc, dive_deg=-80.0, speed_gain=2.4)
+    raise ValueError(f"unknown guess shape {shape!r}")
+
+
+def _schedule(solver: SCPSolver, strategy: str, attempts: list) -> Schedule:
+    disc = solver.disc
+    X, U = solver.X, solver.U
+    costates = None
+    if solver.duals is not None:
+        costates = (solver.duals * solver.qp.cost_scale).reshape(disc.N, disc.n_x)
+    cnt = solver.counters
+    return Schedule(problem=solver.problem, disc=disc, t=disc.t.copy(), X=X.copy(), U=U.copy(),
+                    status=solver.status.value, message=solver.message, cost=solver.cost.value(solver.z),
+                    cost_fixed=solver.cost.fixed(solver.z), cost_terms=solver.cost.terms(solver.z),
+                    iterations=cnt.iterations, history=list(solver.history), solve_time_s=solver.solve_time_s,
+                    strategy=strategy, costates=costates, counters=dict(vars(cnt)),
+                    violation=solver.worst_violation() if solver.status is SCPStatus.INFEASIBLE else None,
+                    attempts=attempts)
+
+
+def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=None, solver: str = "osqp",
+                 transcription=None, settings: SCPSettings | None = None, fly_out: bool = True,
+                 progress=None) -> Schedule:
+    """Solve a pull-up by SCP and return its :class:`~glidermpc.schedule.Schedule`.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem (see :func:`report_problem`).
+    strategy : str
+        Initial-guess strategy, one of :data:`STRATEGIES`; ignored when ``guess`` is given.
+        ``auto`` tries the physically shaped dive-then-climb guess and falls back to a
+        straight line; ``multistart`` runs every shape and keeps the cheapest converged one.
+    guess : tuple of ndarray, optional
+        Your own initial states and controls on the transcription's nodes.
+    solver : {"osqp", "clarabel", "cvxpy"}
+        QP backend.
+    transcription : optional
+        Default :class:`~glidermpc.discretize.MultipleShooting` with first-order hold.
+    settings : SCPSettings, optional
+        SCP tuning.
+    fly_out : bool
+        Re-integrate the result with ``solve_ivp`` (rtol 1e-10) and store the terminal errors.
+    progress : callable, optional
+        Called with a one-line message as each attempt finishes.
+    """
+    if not isinstance(problem, OptimalControlProblem):
+        raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
+    if guess is None and strategy not in STRATEGIES:
+        raise ValueError(f"strategy must be one of {sorted(STRATEGIES)}, got {strategy!r}")
+    transcription = transcription if transcription is not None else MultipleShooting()
+    disc = transcription.discretize(problem)
+    t0 = time.perf_counter()
+    if guess is not None:
+        shapes = [("user", guess)]
+    elif isinstance(problem.model, PointMassModel):
+        shapes = [(name, None) for name in STRATEGIES[strategy]]
+    else:
+        raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
+    best, attempts = None, []
+    for name, g in shapes:
+        g = g if g is not None else _guess(name, disc)
+        s = SCPSolver(problem, g, transcription=transcription, solver=solver, settings=settings,
+                      discretization=disc)
+        s.run()
+        attempts.append({"shape": name, "status": s.status.value, "cost": s.cost.value(s.z),
+                         "iterations": s.counters.iterations})
+        if progress is not None:
+            progress(f"guess {name!r}: {s.status.value}, cost {s.cost.value(s.z):.6g}, "
+                     f"{s.counters.iterations} iterations")
+        ok = s.status is SCPStatus.CONVERGED
+        if best is None or (ok and (best.status is not SCPStatus.CONVERGED or
+                                    s.cost.value(s.z) < best.cost.value(best.z))):
+            best, best_name = s, name
+        if ok and strategy != "multistart":
+            break
+    sched = _schedule(best, best_name, attempts)
+    sched.solve_time_s = time.perf_counter() - t0
+    if fly_out:
+        sched.fly_out()
+    return sched

@@ -1,0 +1,291 @@
+"""The result of an optimisation: a schedule to interpolate, export, plot and fly."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Schedule", "atomic_write_text", "fly_out"]
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, then rename).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination.
+    text : str
+        Contents.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def fly_out(model, t_nodes, x0, control_function, rtol=1e-10, atol=1e-12):
+    """Integrate the controls from ``x0`` with scipy's ``solve_ivp`` (DOP853), with position.
+
+    The controls have kinks at the nodes, so each interval is integrated on its own: the
+    integrator then never steps across a discontinuity of the control's derivative.
+
+    Parameters
+    ----------
+    model : Model
+        The dynamics.
+    t_nodes : ndarray
+        Node times [s]; the result is given at these times.
+    x0 : ndarray
+        Initial state.
+    control_function : callable
+        ``u(t)`` for scalar t.
+    rtol, atol : float
+        Integrator tolerances.
+
+    Returns
+    -------
+    tuple
+        ``(X, position, nfev)``: states and (range, depth) [m] at the nodes, and the count of
+        right-hand-side evaluations.
+    """
+    from scipy.integrate import solve_ivp
+
+    n = model.n_x
+    speed, evaluate, gamma_of = model.speed_index, model.evaluate, model.flight_path_angle
+
+    def rhs(t, y):
+        x = y[:n]
+        f = evaluate(x[None, :], np.asarray(control_function(t), float)[None, :], False)[0][0]
+        g = gamma_of(x)
+        V = x[speed]
+        return np.concatenate([f, (V * np.cos(g), -V * np.sin(g))])
+
+    y = np.concatenate([np.asarray(x0, float), [0.0, 0.0]])
+    out = np.empty((len(t_nodes), n + 2))
+    out[0] = y
+    nfev = 0
+    for k in range(len(t_nodes) - 1):
+        sol = solve_ivp(rhs, (t_nodes[k], t_nodes[k + 1]), y, method="DOP853", rtol=rtol, atol=atol)
+        if sol.status != 0:
+            out[k + 1:] = np.nan
+            break
+        y = sol.y[:, -1]
+        out[k + 1] = y
+        nfev += sol.nfev
+    return out[:, :n], out[:, n:], nfev
+
+
+@dataclass
+class Schedule:
+    """An optimal control history and its trajectory.
+
+    Attributes
+    ----------
+    problem : OptimalControlProblem
+        The problem solved.
+    disc : Discretization
+        The transcription used (for consistent interpolation).
+    t : ndarray
+        Node times [s].
+    X : ndarray
+        States at the nodes.
+    U : ndarray
+        Control nodes (N + 1 for foh, N for zoh).
+    status : str
+        ``converged``, ``max_iterations``, ``infeasible`` or ``solver_failed``.
+    message : str
+        Why the solver stopped.
+    cost : float
+        The optimised part of the cost (fixed controls left out).
+    cost_fixed : float
+        The constant cost of the fixed controls.
+    cost_terms : dict
+        The cost split by component.
+    iterations : int
+        SCP iterations.
+    history : list
+        The iteration records.
+    solve_time_s : float
+        Wall time of the solve [s].
+    strategy : str
+        The initial-guess strategy that found this answer.
+    costates : ndarray or None
+        Costate estimates from the QP duals at the interval ends, shape ``(N, n_x)``.
+    flyout : dict
+        Terminal errors of the controls re-integrated with ``solve_ivp`` at rtol 1e-10.
+    counters : dict
+        Work counters.
+    violation : dict or None
+        For an infeasible problem, the least violation found.
+    """
+
+    problem: object
+    disc: object
+    t: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    status: str
+    message: str
+    cost: float
+    cost_fixed: float
+    cost_terms: dict
+    iterations: int
+    history: list
+    solve_time_s: float
+    strategy: str = "user"
+    costates: np.ndarray | None = None
+    flyout: dict = field(default_factory=dict)
+    counters: dict = field(default_factory=dict)
+    violation: dict | None = None
+    attempts: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        """True when the solver converged."""
+        return self.status == "converged"
+
+    @property
+    def model(self):
+        """The model of the problem."""
+        return self.problem.model
+
+    @property
+    def control_interpolation(self) -> str:
+        """``"foh"`` or ``"zoh"``."""
+        return self.disc.control_interpolation
+
+    def control_function(self):
+        """The control history u(t), as the transcription integrates it."""
+        return self.disc.control_function(self.U)
+
+    def control_at(self, t):
+        """Controls at times ``t`` [s].
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times in [0, tf].
+        """
+        return self.control_function()(np.asarray(t, float))
+
+    def state_at(self, t):
+        """States at times ``t`` [s], integrated from the node before each time.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times in [0, tf].
+        """
+        out = self.disc.state_function(self.X, self.U)(t)
+        return out[0] if np.ndim(t) == 0 else out
+
+    def fly_out(self, rtol=1e-10):
+        """Re-integrate the controls from x0 with ``solve_ivp`` and store the terminal errors.
+
+        Parameters
+        ----------
+        rtol : float
+            Relative tolerance of the integrator.
+
+        Returns
+        -------
+        dict
+            ``{state_name: x(tf) - X[-1]}`` in SI units, plus ``target_error`` against xf.
+        """
+        u_of_t = self.control_function()
+        X, pos, nfev = fly_out(self.model, self.t, self.X[0], u_of_t, rtol=rtol)
+        names = self.model.state_names
+        self.flyout = {
+            "rtol": rtol,
+            "nfev": nfev,
+            "terminal_error": {n: float(X[-1, i] - self.X[-1, i]) for i, n in enumerate(names)},
+            "target_error": {n: float(X[-1, i] - self.problem.xf[i]) for i, n in enumerate(names)},
+            "max_node_error": {n: float(np.abs(X[:, i] - self.X[:, i]).max()) for i, n in enumerate(names)},
+        }
+        self._position = pos
+        return self.flyout
+
+    def position(self):
+        """Range and depth at the nodes [m], depth positive down, from the fly-out."""
+        if getattr(self, "_position", None) is None:
+            self.fly_out()
+        return self._position
+
+    # -- export --------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """A JSON-ready dictionary: SI values, with a ``units`` map for every field."""
+        model = self.model
+        states = {n: self.X[:, i].tolist() for i, n in enumerate(model.state_names)}
+        controls = {n: self.U[:, j].tolist() for j, n in enumerate(model.control_names)}
+        units = {"t": "s", "cost": "-", "cost_fixed": "-", "solve_time_s": "s", "iterations": "-"}
+        units.update({f"states.{n}": u for n, u in zip(model.state_names, model.state_units)})
+        units.update({f"controls.{n}": u for n, u in zip(model.control_names, model.control_units)})
+        pos = self.position()
+        return {
+            "status": self.status,
+            "message": self.message,
+            "model": type(model).__name__,
+            "cost": self.cost,
+            "cost_fixed": self.cost_fixed,
+            "cost_terms": self.cost_terms,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time_s,
+            "strategy": self.strategy,
+            "tf": self.problem.tf,
+            "N": self.problem.N,
+            "control_interpolation": self.control_interpolation,
+            "t": self.t.tolist(),
+            "states": states,
+            "controls": controls,
+            "position": {"x": pos[:, 0].tolist(), "z": pos[:, 1].tolist()},
+            "flyout": self.flyout,
+            "violation": self.violation,
+            "counters": self.counters,
+            "units": {**units, "position.x": "m", "position.z": "m"},
+        }
+
+    def to_json(self, path) -> None:
+        """Write :meth:`to_dict` as JSON, atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination.
+        """
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
+
+    def table(self) -> dict:
+        """Columns for CSV and plots, with units in their names (degrees, cm/s, cc/s at the edge)."""
+        from .edges import edge_columns
+
+        return edge_columns(self)
+
+    def to_csv(self, path) -> None:
+        """Write :meth:`table` as CSV, atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination.
+        """
+        cols = self.table()
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        names = list(cols)
+        w.writerow(names)
+        for row in zip(*(cols[n] for n in names)):
+            w.writerow([f"{v:.10g}" for v in row])
+        atomic_write_text(path, buf.getvalue())

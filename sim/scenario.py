@@ -25,7 +25,8 @@ from .ocean import OceanConfig, unit_field
 from .plant import PlantConfig
 from .sensors import SensorsConfig
 
-__all__ = ["RunConfig", "Scenario", "load_scenario", "SCENARIO_DIR", "UNIT_SUFFIXES"]
+__all__ = ["RunConfig", "Scenario", "load_scenario", "scenario_from_dict", "estimator_config", "SCENARIO_DIR",
+           "UNIT_SUFFIXES"]
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 

@@ -182,7 +182,13 @@ class Discretization:
         return self.n_nodes * self.n_x + k * self.n_u + j
 
     def pack(self, X, U) -> np.ndarray:
-        """Stack states ``(n_nodes, n_x)`` and controls ``(n_unodes, n_u)`` into ``z``."""
+        """Stack states ``X`` ``(n_nodes, n_x)`` and controls ``U`` ``(n_unodes, n_u)`` into ``z``.
+
+        Parameters
+        ----------
+        X, U : array_like
+            States and controls at the nodes.
+        """
         return np.concatenate([np.asarray(X, float).ravel(), np.asarray(U, float).ravel()])
 
     def unpack(self, z):

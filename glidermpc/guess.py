@@ -88,6 +88,11 @@ def dive_then_climb_guess(disc, dive_deg=None, speed_gain=None):
     gam = x0[1] + (xf[1] - x0[1]) * late + (g_dive - x0[1]) * early * (1 - late)
     heavy = 0.2 * abs(x0[2]) * np.sin(np.pi * np.clip(s / 0.6, 0, 1))
     Wt = x0[2] + (xf[2] - x0[2]) * late + heavy * (1 - late)
+    if 1 in prob.fixed_controls:
+        # a held pump fixes the whole net-weight history
+        rate = np.broadcast_to(prob.fixed_controls[1], (disc.n_unodes,))
+        rate_nodes = rate if disc.n_unodes == disc.n_nodes else np.append(rate, rate[-1])
+        Wt = x0[2] + np.concatenate([[0.0], np.cumsum(0.5 * (rate_nodes[1:] + rate_nodes[:-1]) * np.diff(disc.t))])
     X = np.stack([V, gam, Wt], axis=1)
     X[0], X[-1] = x0, xf
     U = _controls_for(prob.model, disc.t, X)

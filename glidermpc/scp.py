@@ -108,6 +108,15 @@ def update_trust_region(rho: float, radius: float, s: SCPSettings):
 
     A poor ratio of actual to predicted reduction rejects the step and shrinks the region; a
     fair one accepts and shrinks; a good one accepts and grows.
+
+    Parameters
+    ----------
+    rho : float
+        Ratio of the actual to the predicted merit reduction.
+    radius : float
+        Current trust radius.
+    s : SCPSettings
+        Thresholds and factors.
     """
     if rho < s.rho_accept:
         return max(s.shrink * radius, s.radius_min * 0.1), False

@@ -211,12 +211,28 @@ class TrustRegionQP:
         return x[:nz] * self.z_scale, x[nz:nz + nc] - x[nz + nc:]
 
     def jacobian_times(self, jac_values, dz) -> np.ndarray:
-        """The defects' Jacobian (values on the discretisation's pattern) times a step ``dz``."""
+        """The defects' Jacobian times a step.
+
+        Parameters
+        ----------
+        jac_values : ndarray
+            Jacobian values on the discretisation's pattern.
+        dz : ndarray
+            Step in ``z``.
+        """
         disc = self.disc
         return np.bincount(disc.jac_rows, weights=jac_values * dz[disc.jac_cols], minlength=self.n_c)
 
     def merit(self, z, c) -> float:
-        """Merit: normalised cost plus the L1 penalty on the scaled defects ``c``."""
+        """Merit: normalised cost plus the L1 penalty on the scaled defects.
+
+        Parameters
+        ----------
+        z : ndarray
+            Point.
+        c : ndarray
+            Defects at ``z``.
+        """
         return self.cost.value(z) / self.cost_scale + self.penalty * float(np.abs(c / self.c_scale).sum())
 
     def model_merit(self, z_new, nu) -> float:

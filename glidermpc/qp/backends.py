@@ -25,7 +25,7 @@ OSQP_SETTINGS = dict(
     eps_prim_inf=1e-9,          # primal infeasibility tolerance
     eps_dual_inf=1e-9,          # dual infeasibility tolerance
     max_iter=4000,              # ADMM iterations before handing the QP to Clarabel
-    polish=True,                # refine to the exact active set (accurate steps and duals)
+    polishing=True,             # refine to the exact active set (accurate steps and duals)
     polish_refine_iter=5,       # iterative refinement steps of the polish
     adaptive_rho=True,          # let OSQP retune its penalty
     check_termination=10,       # test convergence every 10 ADMM iterations
@@ -109,7 +109,7 @@ class OSQPBackend:
             self._solver.update(q=data.q, l=l, u=u, Px=data.P.data, Ax=data.A.data)
         if warm is not None and warm[0] is not None:
             self._solver.warm_start(x=warm[0], y=warm[1])
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         status = res.info.status
         ok = status == "solved" and res.x is not None and np.all(np.isfinite(res.x))
         if not ok and self.fallback:

@@ -1,0 +1,133 @@
+"""The SCP pull-up: convergence, the report's branch and findings, backends, refinement, fly-out."""
+import math
+
+import numpy as np
+import pytest
+
+from glidermpc.discretize import MultipleShooting
+from glidermpc.pullup import report_problem, solve_pullup
+from glidermpc.problem import OptimalControlProblem
+from glidermpc.units import U_from_pump_rate_ccps, pump_rate_ccps_from_U
+
+_cache = {}
+
+
+def pullup(tf=30.0, r_alpha=100.0, fixed_pump=False, N=100, solver="osqp", interp="foh", **kw):
+    key = (tf, r_alpha, fixed_pump, N, solver, interp, tuple(sorted(kw.items())))
+    if key not in _cache:
+        prob = report_problem(tf=tf, r_alpha=r_alpha, fixed_pump=fixed_pump, N=N, **kw)
+        _cache[key] = solve_pullup(prob, solver=solver, transcription=MultipleShooting(interp))
+    return _cache[key]
+
+
+@pytest.mark.parametrize("tf,r_alpha,fixed", [(30, 100, False), (40, 100, False), (50, 100, False),
+                                               (60, 100, False), (30, 10, False), (30, 100, True)])
+def test_report_cases_converge_within_30_iterations(tf, r_alpha, fixed):
+    s = pullup(tf, r_alpha, fixed)
+    assert s.status == "converged", s.message
+    assert s.iterations <= 30
+
+
+def test_small_alpha_weight_case_converges():
+    # Ralpha = 1 converges to the same cost as an exact-Hessian NLP solver, but only linearly
+    s = pullup(30, 1.0)
+    assert s.status == "converged", s.message
+    assert s.cost == pytest.approx(0.1278893, rel=1e-4)
+
+
+def test_report_cost_matches_an_independent_nlp_solution():
+    # CasADi + IPOPT on the same multiple-shooting problem (N = 100, RK4, foh): J = 0.4117259
+    assert pullup().cost == pytest.approx(0.4117259, rel=1e-6)
+
+
+def test_default_strategy_finds_the_report_branch():
+    peak_speed, depth = [], []
+    for tf in (30.0, 40.0, 50.0, 60.0):
+        s = pullup(tf)
+        u = s.control_at(s.t)
+        assert u[0, 1] > 0, "the pump makes the glider heavier first"
+        assert pump_rate_ccps_from_U(u[:, 1]).min() < -2 * pump_rate_ccps_from_U(u[:, 1]).max() / 3
+        peak_speed.append(s.X[:, 0].max())
+        depth.append(s.position()[:, 1].max())
+        gamma = s.X[:, 1]
+        assert gamma.min() < s.problem.x0[1] - math.radians(20), "dives steeper before pulling up"
+        assert math.degrees(np.abs(u[:, 0]).max()) < 1.5, "alpha stays far below stall"
+    assert np.all(np.diff(peak_speed) > 0), peak_speed
+    assert np.all(np.diff(depth) > 0), depth
+
+
+def test_report_qualitative_findings():
+    s = pullup()
+    u = s.control_at(s.t)
+    assert abs(math.degrees(u[0, 0])) < 0.2, "alpha starts near zero although the glide has 4.3 deg"
+    assert 0.8 < math.degrees(np.abs(u[:, 0]).max()) < 1.3
+    fixed = pullup(fixed_pump=True)
+    uf = fixed.control_at(fixed.t)
+    assert uf[-5:, 0].min() < 0, "the constant-pump case pushes over (negative alpha) late"
+    assert fixed.X[:, 0].max() < s.X[:, 0].max(), "a constant pump rate flies slower"
+    assert fixed.cost_fixed == pytest.approx(0.5 * 100 * (0.248 / 30) ** 2 * 30, rel=1e-9)
+
+
+def test_backends_agree_on_the_cost():
+    costs = {name: pullup(solver=name).cost for name in ("osqp", "clarabel", "cvxpy")}
+    ref = costs["clarabel"]
+    for name, c in costs.items():
+        assert c == pytest.approx(ref, rel=1e-4), costs
+
+
+def test_cost_converges_under_grid_refinement():
+    costs = [pullup(N=n).cost for n in (50, 100, 200, 400)]
+    d = np.abs(np.diff(costs))
+    assert np.all(d[1:] < d[:-1]), costs
+    order = math.log2(d[0] / d[1])
+    assert order > 1.5, (costs, order)
+
+
+@pytest.mark.parametrize("interp", ["foh", "zoh"])
+def test_flyout_hits_the_end_conditions(interp):
+    s = pullup(interp=interp)
+    err = s.flyout["target_error"]
+    assert abs(err["V"]) < 1e-3
+    assert abs(math.degrees(err["gamma"])) < 0.05
+    assert abs(err["Wt"]) < 1e-4
+
+
+def test_schedule_interpolation_is_consistent_with_the_transcription():
+    s = pullup()
+    t_mid = 0.5 * (s.t[10] + s.t[11])
+    x_mid = s.state_at(t_mid)
+    assert np.all(np.abs(s.state_at(s.t[37]) - s.X[37]) < 1e-12)
+    assert np.all(np.abs(x_mid - 0.5 * (s.X[10] + s.X[11])) < 5e-3)
+    np.testing.assert_allclose(s.control_at(t_mid), 0.5 * (s.U[10] + s.U[11]), atol=1e-14)
+
+
+def test_infeasible_pump_bound_reports_least_violation():
+    s = solve_pullup(report_problem(pump_max=float(U_from_pump_rate_ccps(5.0))))
+    assert s.status == "infeasible"
+    assert s.violation["state"] == "Wt" and s.violation["value"] > 0.05
+    # a constant rate alone needs about 41 cc/s
+    assert pump_rate_ccps_from_U(0.248 / 30) == pytest.approx(41, abs=1)
+
+
+def test_alpha_bound_is_respected_and_costs_more():
+    free = pullup()
+    bounded = pullup(alpha_max=math.radians(0.8))
+    assert bounded.status == "converged"
+    assert np.abs(bounded.U[:, 0]).max() <= math.radians(0.8) + 1e-9
+    assert bounded.cost > free.cost
+
+
+@pytest.mark.parametrize("kwargs,match", [({"tf": 0.0}, "tf"), ({"tf": -3.0}, "tf"), ({"N": 1}, "N"),
+                                          ({"V0": -0.5}, "V"), ({"tf": float("nan")}, "tf"),
+                                          ({"Wt0": float("nan")}, "x0")])
+def test_bad_arguments_raise_clear_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        report_problem(**kwargs)
+
+
+def test_unknown_fixed_control_and_strategy_raise():
+    prob = report_problem()
+    with pytest.raises(ValueError, match="fixed_controls"):
+        OptimalControlProblem(prob.model, 30.0, prob.x0, prob.xf, fixed_controls={"pump": 0.0})
+    with pytest.raises(ValueError, match="strategy"):
+        solve_pullup(prob, strategy="psychic")

@@ -243,3 +243,29 @@ def load_scenario(name_or_path) -> Scenario:
     with open(p, "rb") as fh:
         data = tomllib.load(fh)
     return scenario_from_dict(data, default_name=p.stem)
+
+
+def estimator_config(scenario: Scenario, **overrides):
+    """An :class:`glidermpc.estimation.EKFConfig` matched to a scenario's sensors and vehicle.
+
+    Measurement noise is the sensor noise with the quantisation's variance (step^2 / 12) added.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    **overrides
+        EKFConfig fields to set explicitly.
+    """
+    from glidermpc.estimation import EKFConfig
+
+    s = scenario.sensors
+
+    def eff(ch):
+        return math.sqrt(ch.noise ** 2 + ch.resolution ** 2 / 12.0)
+
+    kw = dict(noise_depth=eff(s.depth), noise_pitch=eff(s.pitch), noise_bladder=eff(s.bladder_volume),
+              noise_battery=eff(s.battery_position), noise_speed=eff(s.speed),
+              rho_ref=scenario.pump.rho_ref, battery_mass=scenario.battery.mass,
+              xcm_trim=scenario.run.xcm_trim)
+    kw.update(overrides)
+    return EKFConfig(**kw)

@@ -1,0 +1,162 @@
+"""The extended Kalman filter: consistency, vertical-velocity recovery, robustness, observability.
+
+Measured (printed with ``pytest -s``; the figures below are from the run that wrote this file):
+
+* NEES, 30 seeds x 40 cycles of 4 s, the filter's own noise model: see
+  ``test_nees_within_chi_square_bounds``.
+* A steady 3 cm/s upwelling under the report scenario (buoyancy known): w recovered within
+  ``test_recovers_steady_vertical_water_velocity``'s bound of 1 cm/s.
+* Observability with depth, pitch, bladder and battery over 10 cycles: rank 9 of 9; without the
+  depth sensor rank 7 (depth and vertical water velocity are then unobservable).
+"""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from glidermpc.estimation import CHANNELS, EKFConfig, GliderEKF, observability
+from glidermpc.models import RigidBodyModel
+from glidermpc.steady import steady_state
+from sim.scenario import estimator_config, load_scenario
+from sim.world import World
+
+P0_DIAG = np.array([0.01, math.radians(0.5), math.radians(0.5), math.radians(0.05), 0.05, 2e-4,
+                    0.05, 0.01, 0.1]) ** 2
+SENSORS = ("depth", "pitch", "bladder_volume", "battery_position")
+
+
+def _x0(model, V=0.77, alpha=math.radians(4.3), z=20.0):
+    return np.concatenate([steady_state(model, V, alpha), [z, 0.0, 0.0]])
+
+
+def test_nees_within_chi_square_bounds():
+    """Truth drawn from the filter's own model: x+ = F(x, u) + N(0, Q), y = Hx + N(0, R)."""
+    model = RigidBodyModel()
+    cfg = EKFConfig()
+    n_seeds, n_steps, dt = 30, 40, 4.0
+    u = np.array([0.0, -0.05])                 # a slow pump ramp, so the path is not trivial
+    nees = np.zeros((n_seeds, n_steps))
+    xbar = _x0(model)
+    for seed in range(n_seeds):
+        rng = np.random.default_rng(1000 + seed)
+        x_true = xbar + np.sqrt(P0_DIAG) * rng.normal(size=9)
+        ekf = GliderEKF(model, xbar, P0_DIAG, cfg)
+        Qd = ekf.process_noise(dt)
+        Lq = np.sqrt(np.diag(Qd))
+        H = ekf.measurement_matrix(SENSORS)
+        sig = np.array([cfg.noise()[c] for c in SENSORS])
+        for k in range(n_steps):
+            x_true = ekf.transition(x_true, u, dt)[0] + Lq * rng.normal(size=9)
+            z = H @ x_true + sig * rng.normal(size=len(SENSORS))
+            x_hat, P = ekf.step((k + 1) * dt, dict(zip(SENSORS, z)), u)
+            e = x_true - x_hat
+            nees[seed, k] = e @ np.linalg.solve(P, e)
+    anees = nees.mean(axis=0)                          # average over seeds, per time step
+    lo, hi = chi2.ppf([0.025, 0.975], 9 * n_seeds) / n_seeds
+    frac_inside = np.mean((anees > lo) & (anees < hi))
+    grand = nees.mean()
+    print(f"\nNEES: mean over seeds and time {grand:.3f} (expected 9); per-step 95% bounds "
+          f"[{lo:.3f}, {hi:.3f}]; {100 * frac_inside:.0f}% of steps inside")
+    assert lo < grand < hi
+    assert frac_inside >= 0.85
+
+
+def test_recovers_steady_vertical_water_velocity():
+    """Report scenario, 3 cm/s upwelling, buoyancy known (no density error, b_W pinned)."""
+    sc = load_scenario("report")
+    sc = dataclasses.replace(sc, ocean=dataclasses.replace(sc.ocean, w_steady=0.03))
+    world = World(sc, seed=3)
+    cfg = estimator_config(sc, q_bW=1e-12)
+    P0 = P0_DIAG.copy()
+    P0[8] = 1e-8
+    x_true = world.model_state()
+    x0 = np.concatenate([x_true, [sc.run.z0, 0.0, 0.0]]) + np.sqrt(P0) * np.random.default_rng(0).normal(size=9)
+    ekf = GliderEKF(sc.model, x0, P0, cfg)
+    ws = []
+    u = np.zeros(2)
+    for k in range(60):
+        y, u = world.step(np.zeros(2))
+        x_hat, P = ekf.step(world.t, y, u)
+        ws.append(x_hat[7])
+    err = ekf.vertical_water_velocity - 0.03
+    sd = math.sqrt(P[7, 7])
+    print(f"\nw recovered: {ekf.vertical_water_velocity * 100:.2f} cm/s (true 3.00), error {err * 100:.2f} cm/s, "
+          f"filter std {sd * 100:.2f} cm/s after {world.t:.0f} s")
+    assert abs(err) < 0.01
+    assert abs(ws[0] - 0.03) > abs(err)              # it learned it, it did not start there
+    assert abs(err) < 4 * sd + 1e-3                  # and its covariance says so
+
+
+def test_observability_rank_with_default_sensors():
+    model = RigidBodyModel()
+    ekf = GliderEKF(model, _x0(model), P0_DIAG)
+    rank, s = observability(ekf, ekf.x, np.zeros(2), 4.0, 10)
+    print(f"\nobservability rank {rank}/9, scaled singular values {np.array2string(s, precision=3)}")
+    assert rank == 9
+    rank_nodepth, _ = observability(ekf, ekf.x, np.zeros(2), 4.0, 10,
+                                    channels=("pitch", "bladder_volume", "battery_position"))
+    assert rank_nodepth == 7
+
+
+def test_prediction_jacobian_is_the_rk4_maps():
+    model = RigidBodyModel()
+    ekf = GliderEKF(model, _x0(model), P0_DIAG)
+    x, u = ekf.x.copy(), np.array([1e-4, -0.2])
+    _, F, _ = ekf.transition(x, u, 4.0)
+    Fn = np.zeros((9, 9))
+    for j in range(9):
+        d = np.zeros(9)
+        d[j] = 1e-6 * max(1.0, abs(x[j]))
+        Fn[:, j] = (ekf.transition(x + d, u, 4.0)[0] - ekf.transition(x - d, u, 4.0)[0]) / (2 * d[j])
+    np.testing.assert_allclose(F, Fn, atol=1e-6)
+
+
+def _is_pd(P):
+    return np.allclose(P, P.T) and np.linalg.eigvalsh(P).min() > 0
+
+
+def test_dropouts_nan_stuck_and_outliers_do_not_break_the_filter():
+    sc = load_scenario("slocum-shallow")
+    s = sc.sensors
+    faulty = {name: dataclasses.replace(getattr(s, name), p_missing=0.2, p_nan=0.15, p_stuck=0.05,
+                                        stuck_duration=30.0)
+              for name in SENSORS}
+    sc = dataclasses.replace(sc, sensors=dataclasses.replace(s, **faulty))
+    world = World(sc, seed=9)
+    cfg = estimator_config(sc)
+    x0 = np.concatenate([world.model_state(), [sc.run.z0, 0.0, 0.0]])
+    ekf = GliderEKF(sc.model, x0, P0_DIAG, cfg)
+    xf = sc.boundary_states()[1]
+    n_missing = 0
+    for k in range(40):
+        y, u = world.step((xf[5], xf[4]) if k >= 5 else (x0[5], x0[4]), kind="target")
+        n_missing += len(SENSORS) - len(y)
+        if k == 20:
+            y = dict(y, depth=y.get("depth", 20.0) + 5.0, pitch=3.0)     # outlier and out of range
+        x_hat, P = ekf.step(world.t, y, u)
+        assert np.all(np.isfinite(x_hat))
+        assert _is_pd(P)
+    c = ekf.counts
+    assert n_missing > 0
+    assert sum(c[ch]["nan"] for ch in CHANNELS) > 0
+    assert c["pitch"]["out_of_range"] >= 1
+    assert c["depth"]["gated"] >= 1
+    assert sum(c[ch]["used"] for ch in CHANNELS) > 60
+    # still tracking depth after all that
+    assert abs(x_hat[6] - world.state[7]) < 0.5
+
+
+def test_update_uses_only_arrived_channels():
+    model = RigidBodyModel()
+    ekf = GliderEKF(model, _x0(model), P0_DIAG)
+    P_before = ekf.P.copy()
+    ekf.step(0.0, {"pitch": ekf.x[2] + 0.001}, np.zeros(2))
+    assert ekf.counts["pitch"]["used"] == 1 and ekf.counts["depth"]["used"] == 0
+    assert ekf.P[2, 2] < P_before[2, 2]
+    assert ekf.P[6, 6] == pytest.approx(P_before[6, 6], rel=1e-3)    # depth not measured: barely moved
+    ekf.step(4.0, {}, np.zeros(2))                                     # nothing arrived: predict only
+    assert ekf.t == 4.0 and _is_pd(ekf.P)
+    ms = ekf.model_state
+    assert ms.shape == (6,) and ms[4] == pytest.approx(ekf.x[4] + ekf.x[8])

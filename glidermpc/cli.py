@@ -11,28 +11,26 @@ import sys
 __all__ = ["main", "build_parser"]
 
 
-def _positive(name):
+def _number(name, positive=False):
+    """An argparse type: a finite float (and > 0 when ``positive``), with errors naming the flag."""
     def parse(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        if not math.isfinite(v) or (positive and v <= 0):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number{' > 0' if positive else ''}, "
+                                             f"got {text!r}")
         return v
     return parse
+
+
+def _positive(name):
+    return _number(name, positive=True)
 
 
 def _finite(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return v
-    return parse
+    return _number(name)
 
 
 def _intervals(text):

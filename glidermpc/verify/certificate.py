@@ -5,11 +5,12 @@ Given any candidate solution ``(t, x, u)`` of a point-mass :class:`OptimalContro
 costates, :func:`certify` checks Pontryagin's necessary conditions (MODEL.md, report
 eqs. 17-21) numerically:
 
-* dynamics: finite-difference dx/dt against f(x, u), and the boundary conditions;
+* dynamics: x_k+1 - x_k against the trapezoid integral of f(x, u), and the boundary
+  conditions;
 * stationarity dH/du = 0 for free controls strictly inside their bounds, and at an active
   bound the sign that makes the bound a minimum of H (dH/du >= 0 at a lower bound, <= 0 at an
   upper bound);
-* the adjoint equations dlam/dt = -df/dx^T lam (finite-difference dlam/dt);
+* the adjoint equations dlam/dt = -df/dx^T lam (integral form, trapezoid rule);
 * transversality lam_i(tf) = 0 for free final state components (none in the default problem);
 * the Legendre-Clebsch condition Ralpha - 2 K CLa^2 (qbar S/m) lamV >= 0 (H convex in alpha).
 
@@ -61,9 +62,10 @@ class Certificate:
     bound_sign : float
         Largest wrong-signed dH/du at an active bound, normalised like ``stationarity``.
     adjoint : float
-        Max |dlam/dt (finite difference) + df/dx^T lam| / max |df/dx^T lam| per component.
+        Adjoint equations in integral form on each sample interval (trapezoid rule):
+        max |lam_k+1 - lam_k - h/2 (g_k + g_k+1)| / (h max |terms|), g = -df/dx^T lam.
     dynamics : float
-        Max |dx/dt (finite difference) - f(x, u)| / max |f| per component.
+        State equations in the same integral form, normalised by h max |f| per component.
     boundary : float
         Max |x(0) - x0|, |x(tf) - xf| (fixed components) in units of the model's x_scale.
     transversality : float
@@ -191,19 +193,28 @@ def estimate_costates(problem, t, x, u, *, substeps=8, control_hold="linear"):
             tc -= h
         Phi[k] = P
     _, _, B = pm.model.evaluate(x, u, jacobians=True)
-    # dH/du_j(t_i) = (B_i^T Phi_i lam_f)_j + R_j (u_j - u_nom_j), for free, interior controls
-    w = np.zeros(M)
-    w[:-1] += np.diff(t) / 2
-    w[1:] += np.diff(t) / 2
+    # dH/du_j(t_i) = (B_i^T Phi_i lam_f)_j + R_j (u_j - u_nom_j), for free, interior controls;
+    # with a piecewise-constant control, its interval average (trapezoid) instead
+    cols = [i for i in range(3) if not pm.free_final[i]]
+    if control_hold == "zoh":
+        _, _, B_r = pm.model.evaluate(x[1:], u[:-1], jacobians=True)
+        w = np.diff(t)
+        uu = u[:-1]
+    else:
+        w = np.zeros(M)
+        w[:-1] += np.diff(t) / 2
+        w[1:] += np.diff(t) / 2
+        uu = u
     sw = np.sqrt(w)
     rows, rhs = [], []
-    cols = [i for i in range(3) if not pm.free_final[i]]
     for j in pm.free:
-        inside = (u[:, j] > pm.lo[j] + 1e-12) & (u[:, j] < pm.hi[j] - 1e-12)
-        BtPhi = np.einsum("mi,mik->mk", B[:, :, j], Phi)[:, cols]
+        inside = (uu[:, j] > pm.lo[j] + 1e-12) & (uu[:, j] < pm.hi[j] - 1e-12)
+        BtPhi = np.einsum("mi,mik->mk", B[:, :, j], Phi)
+        if control_hold == "zoh":
+            BtPhi = 0.5 * (BtPhi[:-1] + np.einsum("mi,mik->mk", B_r[:, :, j], Phi[1:]))
         scale = pm.R[j] * pm.model.u_scale[j]
-        rows.append((sw * inside)[:, None] * BtPhi / scale)
-        rhs.append(-(sw * inside) * pm.R[j] * (u[:, j] - pm.u_nom[j]) / scale)
+        rows.append((sw * inside)[:, None] * BtPhi[:, cols] / scale)
+        rhs.append(-(sw * inside) * pm.R[j] * (uu[:, j] - pm.u_nom[j]) / scale)
     lam_f = np.zeros(3)
     if rows and cols:
         sol, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)
@@ -232,7 +243,10 @@ def certify(problem, t, x, u, lam=None, *, thresholds=None, control_hold="linear
     thresholds : dict, optional
         Overrides of :data:`DEFAULT_THRESHOLDS`.
     control_hold : {"linear", "zoh"}
-        Passed to :func:`estimate_costates`.
+        How u varies between samples. With ``"zoh"`` (direct shooting) row k is the control
+        on [t_k, t_k+1), and stationarity is checked in its discrete form: the interval
+        average of dH/du vanishes (a piecewise-constant control cannot make it vanish
+        pointwise). Also passed to :func:`estimate_costates`.
 
     Returns
     -------
@@ -241,6 +255,8 @@ def certify(problem, t, x, u, lam=None, *, thresholds=None, control_hold="linear
     """
     pm = PointMassOCP(problem)
     t, x, u = _check_trajectory(pm, t, x, u)
+    if control_hold not in ("linear", "zoh"):
+        raise ValueError(f"control_hold must be 'linear' or 'zoh', got {control_hold!r}")
     th = dict(DEFAULT_THRESHOLDS)
     if thresholds is not None:
         unknown = set(thresholds) - set(th)
@@ -255,9 +271,20 @@ def certify(problem, t, x, u, lam=None, *, thresholds=None, control_hold="linear
         if lam.shape != (t.size, 3) or not np.all(np.isfinite(lam)):
             raise ValueError(f"lam must be finite with shape ({t.size}, 3), got {lam.shape}")
     tiny = 1e-300
+    zoh = control_hold == "zoh"
     f, A, B = pm.model.evaluate(x, u, jacobians=True)
-    # stationarity and bound signs
+    # values at the right end of each sample interval with the interval's control
+    u_right = u[:-1] if zoh else u[1:]
+    f_r, A_r, B_r = pm.model.evaluate(x[1:], u_right, jacobians=True)
+    # stationarity and bound signs: pointwise dH/du for a continuous control; for a
+    # piecewise-constant one, the interval average (trapezoid) of dH/du must vanish
     dH = np.einsum("mij,mi->mj", B, lam) + pm.R * (u - pm.u_nom)
+    if zoh:
+        dH_r = np.einsum("mij,mi->mj", B_r, lam[1:]) + pm.R * (u[:-1] - pm.u_nom)
+        dH = np.vstack([0.5 * (dH[:-1] + dH_r), dH[-1:]])[:-1]
+        u_chk = u[:-1]
+    else:
+        u_chk = u
     stat = {}
     bound_sign = 0.0
     for j, name in enumerate(pm.model.control_names):
@@ -267,8 +294,8 @@ def certify(problem, t, x, u, lam=None, *, thresholds=None, control_hold="linear
         terms = np.abs(B[:, :, j] * lam).sum(axis=1)
         scale = max(np.max(np.abs(pm.R[j] * (u[:, j] - pm.u_nom[j]))), np.max(terms), tiny)
         tol_b = 1e-9 * max(1.0, np.max(np.abs(u[:, j])))
-        at_lo = u[:, j] <= pm.lo[j] + tol_b
-        at_hi = u[:, j] >= pm.hi[j] - tol_b
+        at_lo = u_chk[:, j] <= pm.lo[j] + tol_b
+        at_hi = u_chk[:, j] >= pm.hi[j] - tol_b
         inside = ~(at_lo | at_hi)
         stat[name] = float(np.max(np.abs(dH[inside, j])) / scale) if np.any(inside) else 0.0
         wrong = np.concatenate([np.maximum(-dH[at_lo, j], 0.0), np.maximum(dH[at_hi, j], 0.0)])
@@ -276,15 +303,17 @@ def certify(problem, t, x, u, lam=None, *, thresholds=None, control_hold="linear
             bound_sign = max(bound_sign, float(np.max(wrong) / scale))
     free_stats = [v for v in stat.values() if np.isfinite(v)]
     stationarity = max(free_stats) if free_stats else 0.0
-    # adjoint equations
-    lamdot_fd = np.gradient(lam, t, axis=0, edge_order=2)
-    adj_terms = -np.einsum("mij,mi->mj", A, lam)
+    # adjoint and state equations in integral (trapezoid) form on every sample interval:
+    # y_{k+1} - y_k = h/2 (g(t_k+) + g(t_{k+1}-)), normalised by h max |g|
+    h = np.diff(t)[:, None]
+    g_l = -np.einsum("mij,mi->mj", A, lam)
+    g_r = -np.einsum("mij,mi->mj", A_r, lam[1:])
     adj_scale = np.maximum(np.max(np.abs(A * lam[:, :, None]).sum(axis=1), axis=0), tiny)
-    adjoint = float(np.max(np.max(np.abs(lamdot_fd - adj_terms), axis=0) / adj_scale))
-    # dynamics and boundary conditions
-    xdot_fd = np.gradient(x, t, axis=0, edge_order=2)
+    adj_res = np.diff(lam, axis=0) - 0.5 * h * (g_l[:-1] + g_r)
+    adjoint = float(np.max(np.max(np.abs(adj_res) / h, axis=0) / adj_scale))
     dyn_scale = np.maximum(np.max(np.abs(f), axis=0), tiny)
-    dynamics = float(np.max(np.max(np.abs(xdot_fd - f), axis=0) / dyn_scale))
+    dyn_res = np.diff(x, axis=0) - 0.5 * h * (f[:-1] + f_r)
+    dynamics = float(np.max(np.max(np.abs(dyn_res) / h, axis=0) / dyn_scale))
     xs = pm.model.x_scale
     r0 = np.abs(x[0] - pm.x0) / xs
     rf = np.where(pm.free_final, 0.0, np.abs(x[-1] - pm.xf) / xs)

@@ -391,10 +391,15 @@ def solve_indirect_bvp(problem, guess_t, guess_x, guess_lam, *, tol=1e-8, max_no
               "n_mesh": int(sol.x.size)})
 
 
-def _integrate(pm, lam0, rtol, atol, t_eval=None, dense=False):
-    from scipy.integrate import solve_ivp
+def _integrate(pm, lam0, rtol, atol, t_eval=None, dense=False, guard=True):
+    """Forward integration of states, costates and the two running-cost quadratures.
 
-    F = augmented_rhs(pm)
+    With ``guard`` the integration stops (status 1) when the trajectory leaves a generous
+    flight envelope (V outside [0.02, 20] m/s, |gamma| > pi) or the Legendre-Clebsch
+    denominator falls to 1e-3 Ralpha, where alpha* blows up; this keeps bad shooting
+    iterates cheap.
+    """
+    from scipy.integrate import solve_ivp
 
     def F_cost(t, y):
         x, lam = y[:3, None], y[3:6, None]
@@ -402,14 +407,31 @@ def _integrate(pm, lam0, rtol, atol, t_eval=None, dense=False):
         xd, ld = pm.rhs(x, lam, u)
         return np.concatenate([xd[:, 0], ld[:, 0], pm.running_cost(u)[:, 0]])
 
-    del F
+    events = None
+    if guard:
+        def ev_slow(t, y):
+            return y[0] - 0.02
+
+        def ev_fast(t, y):
+            return 20.0 - y[0]
+
+        def ev_gamma(t, y):
+            return np.pi - abs(y[1])
+
+        events = [ev_slow, ev_fast, ev_gamma]
+        if 0 in pm.free:
+            def ev_lc(t, y):
+                return pm.legendre_clebsch(y[:3, None], y[3:6, None])[0] - 1e-3 * pm.R[0]
+            events.append(ev_lc)
+        for e in events:
+            e.terminal = True
     y0 = np.concatenate([pm.x0, np.asarray(lam0, float), [0.0, 0.0]])
     return solve_ivp(F_cost, (0.0, pm.tf), y0, method="DOP853", rtol=rtol, atol=atol,
-                     t_eval=t_eval, dense_output=dense)
+                     t_eval=t_eval, dense_output=dense, events=events)
 
 
 def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol=1e-12,
-                            n_out=601, method="hybr"):
+                            n_out=601, method="hybr", maxfev=200):
     """Solve the Pontryagin BVP by single shooting on the three initial costates.
 
     The report's way: guess lam(0), integrate the six ODEs forward with
@@ -432,6 +454,8 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     method : str
         :func:`scipy.optimize.root` method (default ``"hybr"``, MINPACK's Powell hybrid with a
         finite-difference Jacobian over the 3 unknowns).
+    maxfev : int
+        Limit on shooting integrations for ``"hybr"``.
 
     Returns
     -------
@@ -442,7 +466,8 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     -----
     Shooting over 30-60 s is sensitive: the costate-to-terminal-state map is strongly
     nonlinear, so the guess must be close (e.g. from a direct solution's costate estimate).
-    A failed integration (V reaching 0) returns a large residual so the root-finder backs off.
+    An integration that leaves the flight envelope or loses the Legendre-Clebsch condition
+    (see :func:`_integrate`) returns a large residual so the root-finder backs off.
     """
     from scipy.optimize import root
 
@@ -469,17 +494,18 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
         return r
 
     t0 = time.perf_counter()
-    r = root(residual, lam0_guess, method=method, options={"xtol": xtol} if method == "hybr" else None)
+    opts = {"xtol": xtol, "maxfev": int(maxfev)} if method == "hybr" else None
+    r = root(residual, lam0_guess, method=method, options=opts)
     elapsed = time.perf_counter() - t0
     lam0 = np.asarray(r.x, float)
     tt = np.linspace(0.0, pm.tf, n_out)
-    s = _integrate(pm, lam0, rtol, atol, t_eval=tt)
-    Y = s.y
+    s = _integrate(pm, lam0, rtol, atol, t_eval=tt, guard=not r.success)
+    Y, tt = s.y, s.t           # shorter than n_out if a failed solution left the envelope
     u = pm.control_law(Y[:3], Y[3:6])
     cost = float(Y[6, -1] + Y[7, -1])
     cost_fixed = float(sum(Y[6 + j, -1] for j in pm.fixed))
     bc = pm.bc_residual(Y[:6, 0], Y[:6, -1])
-    ok = bool(r.success) and s.status == 0 and np.all(np.abs(bc[3:]) < 1e-6)
+    ok = bool(r.success) and s.status == 0 and bool(np.all(np.abs(bc[3:]) < 1e-6))
     return VerifyResult(
         method="indirect_shooting", status=0 if ok else 1, success=ok, message=str(r.message),
         t=tt, x=Y[:3].T.copy(), lam=Y[3:6].T.copy(), u=u.T.copy(), cost=cost,

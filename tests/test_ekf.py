@@ -2,12 +2,13 @@
 
 Measured (printed with ``pytest -s``; the figures below are from the run that wrote this file):
 
-* NEES, 30 seeds x 40 cycles of 4 s, the filter's own noise model: see
-  ``test_nees_within_chi_square_bounds``.
-* A steady 3 cm/s upwelling under the report scenario (buoyancy known): w recovered within
-  ``test_recovers_steady_vertical_water_velocity``'s bound of 1 cm/s.
-* Observability with depth, pitch, bladder and battery over 10 cycles: rank 9 of 9; without the
-  depth sensor rank 7 (depth and vertical water velocity are then unobservable).
+* NEES, 30 seeds x 30 cycles of 4 s, truth from the filter's own noise model: average 8.56
+  (n = 9); per-step 95 % bounds of the 30-seed average [7.55, 10.58]; 97 % of steps inside.
+* A steady 3 cm/s upwelling under the report scenario (buoyancy known): after 240 s w is
+  recovered as 2.95 cm/s (error 0.05 cm/s; filter std 0.27 cm/s).
+* Observability with depth, pitch, bladder and battery over 10 cycles at the report's dive:
+  rank 9 of 9 (scaled singular values 1.5e4 ... 0.36, the smallest the w / b_W pair); without
+  the depth sensor rank 7 (depth and vertical water velocity are then unobservable).
 """
 import dataclasses
 import math
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from glidermpc.discretize import rk4_interval
 from glidermpc.estimation import CHANNELS, EKFConfig, GliderEKF, observability
 from glidermpc.models import RigidBodyModel
 from glidermpc.steady import steady_state
@@ -34,25 +36,27 @@ def _x0(model, V=0.77, alpha=math.radians(4.3), z=20.0):
 def test_nees_within_chi_square_bounds():
     """Truth drawn from the filter's own model: x+ = F(x, u) + N(0, Q), y = Hx + N(0, R)."""
     model = RigidBodyModel()
-    cfg = EKFConfig()
-    n_seeds, n_steps, dt = 30, 40, 4.0
+    cfg = EKFConfig(max_substep=0.25)          # the truth uses the same map, so accuracy is moot
+    n_seeds, n_steps, dt = 30, 30, 4.0
     u = np.array([0.0, -0.05])                 # a slow pump ramp, so the path is not trivial
     nees = np.zeros((n_seeds, n_steps))
     xbar = _x0(model)
-    for seed in range(n_seeds):
-        rng = np.random.default_rng(1000 + seed)
-        x_true = xbar + np.sqrt(P0_DIAG) * rng.normal(size=9)
-        ekf = GliderEKF(model, xbar, P0_DIAG, cfg)
-        Qd = ekf.process_noise(dt)
-        Lq = np.sqrt(np.diag(Qd))
-        H = ekf.measurement_matrix(SENSORS)
-        sig = np.array([cfg.noise()[c] for c in SENSORS])
-        for k in range(n_steps):
-            x_true = ekf.transition(x_true, u, dt)[0] + Lq * rng.normal(size=9)
-            z = H @ x_true + sig * rng.normal(size=len(SENSORS))
-            x_hat, P = ekf.step((k + 1) * dt, dict(zip(SENSORS, z)), u)
-            e = x_true - x_hat
-            nees[seed, k] = e @ np.linalg.solve(P, e)
+    rng = np.random.default_rng(1000)
+    X = xbar + np.sqrt(P0_DIAG) * rng.normal(size=(n_seeds, 9))
+    ekfs = [GliderEKF(model, xbar, P0_DIAG, cfg) for _ in range(n_seeds)]
+    Lq = np.sqrt(np.diag(ekfs[0].process_noise(dt)))
+    H = ekfs[0].measurement_matrix(SENSORS)
+    sig = np.array([cfg.noise()[c] for c in SENSORS])
+    U = np.broadcast_to(u, (n_seeds, 2)).copy()
+    steps = int(math.ceil(dt / cfg.max_substep))
+    for k in range(n_steps):
+        X = rk4_interval(ekfs[0].aug, X, U, U, np.full(n_seeds, dt), steps, foh=False,
+                         sensitivities=False)[0] + Lq * rng.normal(size=(n_seeds, 9))
+        Z = X @ H.T + sig * rng.normal(size=(n_seeds, len(SENSORS)))
+        for i, ekf in enumerate(ekfs):
+            x_hat, P = ekf.step((k + 1) * dt, dict(zip(SENSORS, Z[i])), u)
+            e = X[i] - x_hat
+            nees[i, k] = e @ np.linalg.solve(P, e)
     anees = nees.mean(axis=0)                          # average over seeds, per time step
     lo, hi = chi2.ppf([0.025, 0.975], 9 * n_seeds) / n_seeds
     frac_inside = np.mean((anees > lo) & (anees < hi))

@@ -26,11 +26,14 @@ A sample that is NaN, outside its channel's plausible range, or whose normalised
 fails a chi-square gate is rejected and counted; the filter carries on.
 
 Observability with the default sensors (depth, pitch, bladder, battery) over a window of
-linearised steps: see :func:`observability`. At the report's steady glide the 9-state
-observability matrix over 10 cycles of 4 s has full rank 9 (tests/test_ekf.py), but w and b_W
-are only separated through the slow flight dynamics (b_W changes speed and flight-path angle,
-w shifts depth rate alone): the smallest singular values belong to that pair, so a step in
-density is first seen as a vertical velocity and only later resolved.
+linearised steps: see :func:`observability`. At the report's steady dive the 9-state
+observability matrix over 10 cycles of 4 s (rows scaled by sensor noise, columns by typical
+state magnitudes) has full rank 9, singular values 1.5e4 down to 0.36 (tests/test_ekf.py). The
+weakest directions are the pitch rate q and the angle of attack alpha (seen only through their
+slow effect on pitch and depth); w is observable because depth rate is measured and the glider's
+own sink rate follows from pitch and the known net weight, and b_W because a weight error changes
+speed and flight-path angle, which pitch and depth see. Without a depth sensor, z and w are
+unobservable (rank 7). An ADCP speed channel strengthens V and alpha.
 """
 from __future__ import annotations
 

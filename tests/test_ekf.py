@@ -7,7 +7,8 @@ Measured (printed with ``pytest -s``; the figures below are from the run that wr
 * A steady 3 cm/s upwelling under the report scenario (buoyancy known): after 240 s w is
   recovered as 2.95 cm/s (error 0.05 cm/s; filter std 0.27 cm/s).
 * Observability with depth, pitch, bladder and battery over 10 cycles at the report's dive:
-  rank 9 of 9 (scaled singular values 1.5e4 ... 0.36, the smallest the w / b_W pair); without
+  rank 9 of 9 (scaled singular values 1.5e4 ... 0.36, the weakest direction mostly pitch rate q,
+  then alpha); without
   the depth sensor rank 7 (depth and vertical water velocity are then unobservable).
 """
 import dataclasses

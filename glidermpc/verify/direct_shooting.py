@@ -144,7 +144,9 @@ def solve_direct_shooting(problem, u_guess=None, *, substeps=None, max_substep=0
         raise ValueError("every control is fixed: nothing to optimise")
     us = pm.model.u_scale[free]
     u0[:, free] = np.clip(u0[:, free], pm.lo[free], pm.hi[free])
-    rows = [i for i in range(3) if not pm.free_final[i]]
+    # terminal rows: fixed final components, less Wt when the pump is fixed (then Wt(tf) does
+    # not depend on the free controls; PointMassOCP has checked it is reached)
+    rows = [i for i in range(3) if not (pm.free_final[i] or pm.redundant_final[i])]
     xs = pm.model.x_scale[rows]
     Rw = pm.R[free] * us ** 2                   # weights in scaled variables
     nom = pm.u_nom[free] / us

@@ -26,8 +26,13 @@ mesh refinements, but the junction times are not resolved exactly (no switching-
 is imposed).
 
 A fixed control (``problem.fixed_controls``, e.g. the constant-pump case with U held at
-(Wtf - Wt0) / tf) simply replaces its law by the constant: lamW then no longer enters U, the
-system keeps six ODEs and the same six boundary conditions (x(0) = x0, x(tf) = xf).
+(Wtf - Wt0) / tf) simply replaces its law by the constant: lamW then no longer enters U and
+the system keeps six ODEs. One subtlety: with the pump fixed, Wt(tf) = Wt0 + U tf whatever
+alpha does, so the boundary condition Wt(tf) = Wtf is redundant (it is checked once, and a
+pump rate that cannot reach Wtf raises ``ValueError``), and lamW, which then feeds nothing,
+is left undetermined. Keeping both makes the collocation Jacobian singular, so the BVP
+replaces Wt(tf) = Wtf by the gauge lamW(tf) = 0, and shooting iterates only on
+(lamV(0), lamg(0)), keeping lamW(0) at its guess.
 
 Free final states (``problem.xf_tol`` = inf for a component) get the transversality
 condition lam_i(tf) = 0 instead of x_i(tf) = xf_i. Finite, non-zero tolerances (a terminal
@@ -164,6 +169,17 @@ class PointMassOCP:
         self.x0 = np.asarray(problem.x0, float)
         self.xf = np.asarray(problem.xf, float)
         self.free_final = np.isinf(tol)
+        # With the pump fixed at a constant, Wt(tf) = Wt0 + U tf whatever alpha does: the
+        # terminal condition on Wt is then either redundant or infeasible, and lamW is
+        # decoupled from the rest (f has no Wt-dependence in dWt/dt and U no longer depends on
+        # lamW), so it is pinned by lamW(tf) = 0 instead.
+        self.redundant_final = np.zeros(3, bool)
+        if 1 in self.fixed and not self.free_final[2]:
+            reach = self.x0[2] + self.fixed[1] * self.tf
+            if abs(reach - self.xf[2]) > 1e-9 * max(1.0, abs(self.xf[2])):
+                raise ValueError(f"the fixed pump rate U = {self.fixed[1]} m/s^3 reaches Wt(tf) = {reach} "
+                                 f"m/s^2, not xf[2] = {self.xf[2]}: the problem is infeasible")
+            self.redundant_final[2] = True
 
     # ------------------------------------------------------------------------------
     def legendre_clebsch(self, x, lam):
@@ -254,7 +270,7 @@ class PointMassOCP:
 
     def bc_residual(self, ya, yb):
         """Boundary conditions of the BVP: x(0) = x0, and x_i(tf) = xf_i or lam_i(tf) = 0."""
-        r_end = np.where(self.free_final, yb[3:], yb[:3] - self.xf)
+        r_end = np.where(self.free_final | self.redundant_final, yb[3:], yb[:3] - self.xf)
         return np.concatenate([ya[:3] - self.x0, r_end])
 
 
@@ -480,24 +496,32 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     scale = pm.model.x_scale
     counter = {"nfev": 0}
 
-    def residual(lam0):
+    active = ~pm.redundant_final      # shoot only on the costates that matter
+
+    def full(p):
+        lam0 = lam0_guess.copy()
+        lam0[active] = p
+        return lam0
+
+    def residual(p):
+        lam0 = full(p)
         counter["nfev"] += 1
         try:
             with np.errstate(all="ignore"):
                 s = _integrate(pm, lam0, rtol, atol)
         except (ValueError, FloatingPointError):
-            return np.full(3, 1e3)
+            return np.full(int(active.sum()), 1e3)
         if s.status != 0 or not np.all(np.isfinite(s.y[:, -1])):
-            return np.full(3, 1e3)
+            return np.full(int(active.sum()), 1e3)
         yb = s.y[:6, -1]
         r = np.where(pm.free_final, yb[3:], (yb[:3] - pm.xf) / scale)
-        return r
+        return r[active]
 
     t0 = time.perf_counter()
     opts = {"xtol": xtol, "maxfev": int(maxfev)} if method == "hybr" else None
-    r = root(residual, lam0_guess, method=method, options=opts)
+    r = root(residual, lam0_guess[active], method=method, options=opts)
     elapsed = time.perf_counter() - t0
-    lam0 = np.asarray(r.x, float)
+    lam0 = full(np.asarray(r.x, float))
     tt = np.linspace(0.0, pm.tf, n_out)
     s = _integrate(pm, lam0, rtol, atol, t_eval=tt, guard=not r.success)
     Y, tt = s.y, s.t           # shorter than n_out if a failed solution left the envelope

@@ -22,8 +22,9 @@ is used only when it arrives):
 * ``bladder_volume`` = -W / (g rho_ref)  (the flight computer's conversion);
 * ``battery_position`` = (Xcm - Xcm_trim) m / m_batt.
 
-A sample that is NaN, outside its channel's plausible range, or whose normalised innovation
-fails a chi-square gate is rejected and counted; the filter carries on.
+A sample that is NaN, outside its channel's plausible range, stuck (the same reading repeated
+while the model predicts the channel moved by more than ``stuck_sigma`` noise stds) or whose
+normalised innovation fails a chi-square gate is rejected and counted; the filter carries on.
 
 Observability with the default sensors (depth, pitch, bladder, battery) over a window of
 linearised steps: see :func:`observability`. At the report's steady dive the 9-state
@@ -92,6 +93,7 @@ class EKFConfig:
     battery_range: tuple = _f((-0.2, 0.2), "plausible battery readings [m]")
     speed_range: tuple = _f((0.0, 3.0), "plausible speed readings [m/s]")
     min_speed: float = _f(0.02, "floor on the estimated speed, keeps the model defined [m/s]")
+    stuck_sigma: float = _f(4.0, "a repeated reading is stuck once the model says it moved this many noise stds [-]")
 
     def process_intensity(self) -> np.ndarray:
         """Diagonal of the process-noise spectral density, in ``AUGMENTED_STATES`` order."""
@@ -175,7 +177,7 @@ class GliderEKF(ExtendedKalmanFilter):
     Attributes
     ----------
     counts : dict
-        Per channel: ``used``, ``nan``, ``out_of_range``, ``gated``.
+        Per channel: ``used``, ``nan``, ``out_of_range``, ``stuck``, ``gated``.
     """
 
     def __init__(self, model: RigidBodyModel, x0, P0, config: EKFConfig = EKFConfig(), t0: float = 0.0):
@@ -189,7 +191,8 @@ class GliderEKF(ExtendedKalmanFilter):
         self.t = float(t0)
         self._qc = config.process_intensity()
         self._gate = float(chi2.ppf(config.gate_probability, 1))
-        self.counts = {c: {"used": 0, "nan": 0, "out_of_range": 0, "gated": 0} for c in CHANNELS}
+        self.counts = {c: {"used": 0, "nan": 0, "out_of_range": 0, "gated": 0, "stuck": 0} for c in CHANNELS}
+        self._run = {c: None for c in CHANNELS}       # (repeated value, predicted h when it began)
         self.n_speed_floor = 0
         p = model.params
         ratio = config.battery_mass / p.m
@@ -251,7 +254,15 @@ class GliderEKF(ExtendedKalmanFilter):
                 cnt["out_of_range"] += 1
                 continue
             Hrow = self._H[name]
-            nu = value - (Hrow @ self.x + self._off[name])
+            h_pred = Hrow @ self.x + self._off[name]
+            run = self._run[name]
+            if run is not None and value == run[0]:
+                if abs(h_pred - run[1]) > self.config.stuck_sigma * math.sqrt(self._R[name]):
+                    cnt["stuck"] += 1          # frozen reading while the vehicle moved
+                    continue
+            else:
+                self._run[name] = (value, h_pred)
+            nu = value - h_pred
             S = Hrow @ self.P @ Hrow + self._R[name]
             if nu * nu / S > self._gate:
                 cnt["gated"] += 1

@@ -249,6 +249,8 @@ def estimator_config(scenario: Scenario, **overrides):
     """An :class:`glidermpc.estimation.EKFConfig` matched to a scenario's sensors and vehicle.
 
     Measurement noise is the sensor noise with the quantisation's variance (step^2 / 12) added.
+    Process noise on V, alpha, w and b_W is sized from the scenario's turbulence, internal waves
+    and pycnocline (a rough match of the filter's random walks to the ocean's variability).
 
     Parameters
     ----------
@@ -263,7 +265,21 @@ def estimator_config(scenario: Scenario, **overrides):
     def eff(ch):
         return math.sqrt(ch.noise ** 2 + ch.resolution ** 2 / 12.0)
 
-    kw = dict(noise_depth=eff(s.depth), noise_pitch=eff(s.pitch), noise_bladder=eff(s.bladder_volume),
+    # process noise from the ocean: turbulence kicks the flow-relative velocity by
+    # 2 sigma^2 (1 - exp(-dt/tau)) per cycle; internal waves make w wander with time and depth;
+    # crossing the pycnocline changes the net weight by g V_hull drho over about its thickness.
+    oc, run, p = scenario.ocean, scenario.run, scenario.vehicle
+    dt = run.cycle
+    var_kick = 2.0 * oc.turbulence_rms ** 2 * (1.0 - math.exp(-dt / oc.turbulence_time_scale))
+    q_V = max(1e-8, var_kick / dt)
+    q_alpha = max(1e-8, var_kick / (run.speed ** 2 * dt))
+    sink = run.speed * abs(math.sin(scenario.glide("dive").gamma))
+    q_w = max(1e-6, 2.0 * oc.iw_rms ** 2 * (2 * math.pi / oc.iw_time_scale
+                                             + 2 * math.pi * sink / oc.iw_vertical_scale))
+    dW = p.g * p.m / oc.rho_surface * (abs(oc.pycnocline_drho) + abs(oc.rho_gradient) * 10.0)
+    crossing = 2.0 * oc.pycnocline_thickness / max(sink, 1e-3)
+    q_bW = max(1e-5, dW ** 2 / crossing)
+    kw = dict(q_V=q_V, q_alpha=q_alpha, q_w=q_w, q_bW=q_bW, noise_depth=eff(s.depth), noise_pitch=eff(s.pitch), noise_bladder=eff(s.bladder_volume),
               noise_battery=eff(s.battery_position), noise_speed=eff(s.speed),
               rho_ref=scenario.pump.rho_ref, battery_mass=scenario.battery.mass,
               xcm_trim=scenario.run.xcm_trim)

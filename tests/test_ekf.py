@@ -148,6 +148,8 @@ def test_dropouts_nan_stuck_and_outliers_do_not_break_the_filter():
     assert sum(c[ch]["nan"] for ch in CHANNELS) > 0
     assert c["pitch"]["out_of_range"] >= 1
     assert c["depth"]["gated"] >= 1
+    assert sum(c[ch]["stuck"] for ch in CHANNELS) > 0
+    print(f"\nfault run: filter counts {c}\nworld counts {world.counts()['sensors']}")
     assert sum(c[ch]["used"] for ch in CHANNELS) > 60
     # still tracking depth after all that
     assert abs(x_hat[6] - world.state[7]) < 0.5
@@ -165,3 +167,36 @@ def test_update_uses_only_arrived_channels():
     assert ekf.t == 4.0 and _is_pd(ekf.P)
     ms = ekf.model_state
     assert ms.shape == (6,) and ms[4] == pytest.approx(ekf.x[4] + ekf.x[8])
+
+
+def test_tracks_a_slocum_pull_up_through_pycnocline_and_waves():
+    """Closed loop on slocum-shallow (targets to the climb glide): the EKF follows the truth.
+
+    The glider crosses the pycnocline (net weight falls by about 0.4 N in the dive) in internal
+    waves and turbulence; b_W absorbs the density change, w follows the waves.
+    """
+    sc = load_scenario("slocum-shallow")
+    world = World(sc, seed=1)
+    cfg = estimator_config(sc)
+    x0 = np.concatenate([sc.boundary_states()[0], [sc.run.z0, 0.0, 0.0]])
+    P0 = np.array([0.02, math.radians(1), math.radians(1), math.radians(0.1), 0.05, 2e-4,
+                   0.05, 0.03, 0.3]) ** 2
+    ekf = GliderEKF(sc.model, x0, P0, cfg)
+    xf = sc.boundary_states()[1]
+    err = []
+    for k in range(40):
+        y, u = world.step((x0[5], x0[4]) if k < 10 else (xf[5], xf[4]), kind="target")
+        x_hat, P = ekf.step(world.t, y, u)
+        truth = world.model_state()
+        w_true = float(world.ocean.w(world.state[7], world.t, world.state[6]))
+        err.append([x_hat[2] - truth[2], ekf.model_state[4] - truth[4], x_hat[7] - w_true,
+                    x_hat[6] - world.state[7]])
+    err = np.array(err)[10:]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    print(f"\nslocum-shallow tracking rms: theta {math.degrees(rms[0]):.2f} deg, W_eff {rms[1]:.3f} N, "
+          f"w {rms[2] * 100:.2f} cm/s, z {rms[3] * 100:.1f} cm")
+    assert rms[0] < math.radians(1.5)
+    assert rms[1] < 0.25                      # vs a 0.4 N pycnocline effect and +-1.7 N glides
+    assert rms[2] < 0.01
+    assert rms[3] < 0.05
+    assert sum(ekf.counts[c]["gated"] for c in CHANNELS) <= 2      # genuine samples are not gated

@@ -92,7 +92,7 @@ class Sensors:
     def __init__(self, config: SensorsConfig = SensorsConfig(), rng=None):
         self.config = config
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        self.next_due = {c: 0.0 for c in CHANNELS}
+        self.next_due = {c: getattr(config, c).period for c in CHANNELS}   # first sample one period in
         self.offset = {c: 0.0 for c in CHANNELS}
         self.stuck_until = {c: -math.inf for c in CHANNELS}
         self.last = {c: None for c in CHANNELS}
@@ -125,7 +125,8 @@ class Sensors:
                 self.offset[name] += cfg.drift * math.sqrt(dt / 3600.0) * self.rng.normal()
             if t + 1e-9 < self.next_due[name]:
                 continue
-            self.next_due[name] = max(self.next_due[name] + cfg.period, t + 1e-9) if cfg.period > 0 else t
+            while cfg.period > 0 and self.next_due[name] <= t + 1e-9:         # stay on the period's grid
+                self.next_due[name] += cfg.period
             cnt = self.counts[name]
             cnt["samples"] += 1
             draws = self.rng.random(3)

@@ -194,3 +194,51 @@ def test_target_commands_reach_the_climb_glide():
         w.step((xf[5], xf[4]), kind="target")
     assert w.actuators.xcm() == pytest.approx(xf[5], abs=1e-9)
     assert w.actuators.pump.position == pytest.approx(-xf[4] / (sc.vehicle.g * sc.pump.rho_ref), abs=1e-9)
+
+
+def test_compressible_hull_gets_heavier_with_depth():
+    sc = load_scenario("report")
+    sc = _with(sc, "plant", compressibility=5e-10, neutral_depth=20.0)
+    plant = Plant(sc.vehicle, Ocean(sc.ocean, 0), sc.plant)
+    assert plant.net_weight(20.0, 0.0) == pytest.approx(0.0, abs=1e-12)     # neutral where defined
+    dW = plant.net_weight(120.0, 0.0) - plant.net_weight(20.0, 0.0)
+    expected = sc.vehicle.g * 1027.0 * plant.hull_volume * 5e-10 * (1027.0 * sc.vehicle.g * 100.0)
+    assert dW == pytest.approx(expected, rel=1e-9)
+    assert dW > 0
+
+
+def test_model_error_changes_the_flight():
+    sc = load_scenario("report")
+    a, _ = _fly(World(sc), [(0.0, 0.0)] * 10)
+    b, _ = _fly(World(_with(sc, "plant", scale_CD0=1.3)), [(0.0, 0.0)] * 10)
+    assert np.abs(a[:, 0] - 0.77).max() < 1e-9               # nominal: stays on its steady glide
+    assert b[-1, 0] < 0.77 - 0.02                             # more drag: slower
+
+
+def test_turbulence_kicks_flow_relative_velocity_only():
+    s = np.array([0.77, math.radians(4.3), math.radians(-8.13), 0.0, -6e-4, 0.0129, 0.0, 20.0])
+    k = Plant.kick(s, np.array([0.0, 0.01]))                  # water suddenly rises 1 cm/s
+    gam0, gam1 = s[2] - s[1], k[2] - k[1]
+    assert k[2] == s[2]
+    np.testing.assert_allclose([k[0] * math.cos(gam1), k[0] * math.sin(gam1)],
+                               [s[0] * math.cos(gam0), s[0] * math.sin(gam0) - 0.01], atol=1e-15)
+    assert k[1] > s[1]                                         # relative flow from below: more alpha
+    sc = _with(load_scenario("report"), "ocean", turbulence_rms=0.005)
+    b, _ = _fly(World(sc, seed=1), [(0.0, 0.0)] * 10)
+    assert 1e-4 < np.abs(b[:, 0] - 0.77).max() < 0.05
+
+
+def test_plume_and_multi_rate_sensors_and_fast_cycle():
+    ocean = Ocean(OceanConfig(plume_w=-0.1, plume_radius=350.0, plume_x=1000.0), 0)
+    assert float(ocean.w(30.0, 0.0, 1000.0)) == pytest.approx(-0.1)
+    assert abs(float(ocean.w(30.0, 0.0, 3000.0))) < 1e-6
+    sc = load_scenario("report")
+    sc = _with(sc, "run", cycle=0.5)
+    sc = dataclasses.replace(sc, sensors=dataclasses.replace(
+        sc.sensors, pitch=dataclasses.replace(sc.sensors.pitch, period=1.0),
+        depth=dataclasses.replace(sc.sensors.depth, period=0.5)))
+    w = World(sc, seed=0)
+    seen = [set(w.step((0.0, 0.0))[0]) for _ in range(8)]
+    assert all("depth" in s for s in seen)
+    assert [("pitch" in s) for s in seen] == [False, True] * 4
+    assert w.t == pytest.approx(4.0)

@@ -15,58 +15,98 @@ import numpy as np
 
 from .ocean import unit_field
 
-__all__ = ["ChannelConfig", "DepthSensor", "PitchSensor", "BladderSensor", "BatterySensor",
+__all__ = ["CHANNEL_CONFIGS", "DepthSensor", "PitchSensor", "BladderSensor", "BatterySensor",
            "SpeedSensor", "SensorsConfig", "Sensors", "CHANNELS"]
 
 #: Output channel names, in order.
 CHANNELS = ("depth", "pitch", "bladder_volume", "battery_position", "speed")
 
 
-def _channel(unit):
-    """Build a channel-config class whose noise, resolution and drift are in ``unit``."""
-
-    def fields(enabled, period, noise, resolution, drift):
-        return dict(
-            enabled=unit_field(enabled, "bool", "the channel exists"),
-            period=unit_field(period, "s", "sampling period (at most one sample per cycle)", 0.0),
-            noise=unit_field(noise, unit, "white-noise standard deviation", 0.0),
-            resolution=unit_field(resolution, unit, "quantisation step (0: none)", 0.0),
-            drift=unit_field(drift, unit, "offset random-walk std reached after one hour", 0.0),
-            p_missing=unit_field(0.0, "-", "probability a due sample is missing", 0.0),
-            p_nan=unit_field(0.0, "-", "probability a sample is NaN", 0.0),
-            p_stuck=unit_field(0.0, "-", "probability per sample that the value sticks", 0.0),
-            stuck_duration=unit_field(60.0, "s", "how long a stuck value stays stuck", 0.0),
-        )
-    return fields
+_F = unit_field
 
 
-def _make(name, unit, doc, **defaults):
-    import dataclasses
-    spec = _channel(unit)(**defaults)
-    cls = dataclasses.make_dataclass(name, [(k, float if k not in ("enabled",) else bool, v)
-                                            for k, v in spec.items()], frozen=True)
-    cls.__doc__ = doc
-    cls.channel_unit = unit
-    cls.__module__ = __name__
-    return cls
+@dataclass(frozen=True)
+class DepthSensor:
+    """Depth from flight pressure [m] (REALISM.md: each cycle, ~1 cm noise, 0.0028 bar steps, drift)."""
+
+    channel_unit = "m"
+    enabled: bool = _F(True, "bool", "the channel exists")
+    period: float = _F(4.0, "s", "sampling period (at most one sample per cycle)", 0.0)
+    noise: float = _F(0.01, "m", "white-noise standard deviation", 0.0)
+    resolution: float = _F(0.028, "m", "quantisation step (0: none); 0.0028 bar is about 2.8 cm", 0.0)
+    drift: float = _F(0.01, "m", "offset random-walk std reached after one hour (assumed)", 0.0)
+    p_missing: float = _F(0.0, "-", "probability a due sample is missing", 0.0)
+    p_nan: float = _F(0.0, "-", "probability a sample is NaN", 0.0)
+    p_stuck: float = _F(0.0, "-", "probability per sample that the value sticks", 0.0)
+    stuck_duration: float = _F(60.0, "s", "how long a stuck value stays stuck", 0.0)
 
 
-# REALISM.md: one depth sample per cycle, about 1 cm noise, 0.0028 bar (~2.8 cm) resolution, drift.
-DepthSensor = _make("DepthSensor", "m", "Depth from flight pressure [m].", enabled=True, period=4.0,
-                    noise=0.01, resolution=0.028, drift=0.01)
-# REALISM.md: pitch each cycle, 0.1 deg resolution, about 0.3 deg noise.
-PitchSensor = _make("PitchSensor", "rad", "Pitch from the attitude sensor [rad].", enabled=True,
-                    period=4.0, noise=math.radians(0.3), resolution=math.radians(0.1), drift=0.0)
-# REALISM.md: potentiometer, 0.1 cc steps, about 0.5 cc noise.
-BladderSensor = _make("BladderSensor", "m^3", "Bladder volume [m^3].", enabled=True, period=4.0,
-                      noise=0.5e-6, resolution=0.1e-6, drift=0.0)
-# REALISM.md: 0.0005 in steps.
-BatterySensor = _make("BatterySensor", "m", "Battery position [m].", enabled=True, period=4.0,
-                      noise=0.0005 * 0.0254, resolution=0.0005 * 0.0254, drift=0.0)
-# REALISM.md: optional ADCP, about 1 cm/s; off by default.
-SpeedSensor = _make("SpeedSensor", "m/s", "Speed through water (ADCP) [m/s].", enabled=False,
-                    period=4.0, noise=0.01, resolution=0.0, drift=0.0)
-ChannelConfig = (DepthSensor, PitchSensor, BladderSensor, BatterySensor, SpeedSensor)
+@dataclass(frozen=True)
+class PitchSensor:
+    """Pitch from the attitude sensor [rad] (REALISM.md: each cycle, 0.1 deg steps, ~0.3 deg noise)."""
+
+    channel_unit = "rad"
+    enabled: bool = _F(True, "bool", "the channel exists")
+    period: float = _F(4.0, "s", "sampling period (at most one sample per cycle)", 0.0)
+    noise: float = _F(math.radians(0.3), "rad", "white-noise standard deviation", 0.0)
+    resolution: float = _F(math.radians(0.1), "rad", "quantisation step (0: none)", 0.0)
+    drift: float = _F(0.0, "rad", "offset random-walk std reached after one hour", 0.0)
+    p_missing: float = _F(0.0, "-", "probability a due sample is missing", 0.0)
+    p_nan: float = _F(0.0, "-", "probability a sample is NaN", 0.0)
+    p_stuck: float = _F(0.0, "-", "probability per sample that the value sticks", 0.0)
+    stuck_duration: float = _F(60.0, "s", "how long a stuck value stays stuck", 0.0)
+
+
+@dataclass(frozen=True)
+class BladderSensor:
+    """Bladder volume potentiometer [m^3] (REALISM.md: 0.1 cc steps, ~0.5 cc noise)."""
+
+    channel_unit = "m^3"
+    enabled: bool = _F(True, "bool", "the channel exists")
+    period: float = _F(4.0, "s", "sampling period (at most one sample per cycle)", 0.0)
+    noise: float = _F(0.5e-6, "m^3", "white-noise standard deviation", 0.0)
+    resolution: float = _F(0.1e-6, "m^3", "quantisation step (0: none)", 0.0)
+    drift: float = _F(0.0, "m^3", "offset random-walk std reached after one hour", 0.0)
+    p_missing: float = _F(0.0, "-", "probability a due sample is missing", 0.0)
+    p_nan: float = _F(0.0, "-", "probability a sample is NaN", 0.0)
+    p_stuck: float = _F(0.0, "-", "probability per sample that the value sticks", 0.0)
+    stuck_duration: float = _F(60.0, "s", "how long a stuck value stays stuck", 0.0)
+
+
+@dataclass(frozen=True)
+class BatterySensor:
+    """Battery position potentiometer [m] (REALISM.md: 0.0005 in steps)."""
+
+    channel_unit = "m"
+    enabled: bool = _F(True, "bool", "the channel exists")
+    period: float = _F(4.0, "s", "sampling period (at most one sample per cycle)", 0.0)
+    noise: float = _F(0.0005 * 0.0254, "m", "white-noise standard deviation (assumed one step)", 0.0)
+    resolution: float = _F(0.0005 * 0.0254, "m", "quantisation step (0: none)", 0.0)
+    drift: float = _F(0.0, "m", "offset random-walk std reached after one hour", 0.0)
+    p_missing: float = _F(0.0, "-", "probability a due sample is missing", 0.0)
+    p_nan: float = _F(0.0, "-", "probability a sample is NaN", 0.0)
+    p_stuck: float = _F(0.0, "-", "probability per sample that the value sticks", 0.0)
+    stuck_duration: float = _F(60.0, "s", "how long a stuck value stays stuck", 0.0)
+
+
+@dataclass(frozen=True)
+class SpeedSensor:
+    """Speed through water from an optional ADCP [m/s] (REALISM.md: ~1 cm/s; off by default)."""
+
+    channel_unit = "m/s"
+    enabled: bool = _F(False, "bool", "the channel exists")
+    period: float = _F(4.0, "s", "sampling period (at most one sample per cycle)", 0.0)
+    noise: float = _F(0.01, "m/s", "white-noise standard deviation", 0.0)
+    resolution: float = _F(0.0, "m/s", "quantisation step (0: none)", 0.0)
+    drift: float = _F(0.0, "m/s", "offset random-walk std reached after one hour", 0.0)
+    p_missing: float = _F(0.0, "-", "probability a due sample is missing", 0.0)
+    p_nan: float = _F(0.0, "-", "probability a sample is NaN", 0.0)
+    p_stuck: float = _F(0.0, "-", "probability per sample that the value sticks", 0.0)
+    stuck_duration: float = _F(60.0, "s", "how long a stuck value stays stuck", 0.0)
+
+
+#: The channel-settings classes, in CHANNELS order.
+CHANNEL_CONFIGS = (DepthSensor, PitchSensor, BladderSensor, BatterySensor, SpeedSensor)
 
 
 @dataclass(frozen=True)

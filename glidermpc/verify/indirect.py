@@ -264,7 +264,8 @@ class PointMassOCP:
         from scipy.integrate import simpson
 
         L = self.running_cost(u)
-        per = np.array([simpson(L[j], x=t) if len(t) >= 3 else np.trapz(L[j], t) for j in range(2)])
+        per = np.array([simpson(L[j], x=t) if len(t) >= 3
+                        else float(np.sum(0.5 * (L[j][1:] + L[j][:-1]) * np.diff(t))) for j in range(2)])
         fixed = float(sum(per[j] for j in self.fixed))
         return float(per.sum()), fixed
 

@@ -124,15 +124,30 @@ class OSQPBackend:
                           time.perf_counter() - t0)
 
 
-def _split_rows(data):
-    """Rows as Clarabel's cones: equalities (l == u) first, then finite one-sided inequalities."""
-    A = data.A.tocsr()
-    eq = np.flatnonzero(data.l == data.u)
-    up = np.flatnonzero((data.l != data.u) & np.isfinite(data.u))
-    lo = np.flatnonzero((data.l != data.u) & np.isfinite(data.l))
-    blocks = sp.vstack([A[eq], A[up], -A[lo]], format="csc")
-    b = np.concatenate([data.u[eq], data.u[up], -data.l[lo]])
-    return blocks, b, eq, up, lo
+class _ConeForm:
+    """The QP's rows as ``A_eq x = b_eq`` and ``A_in x <= b_in`` (finite sides only), and back.
+
+    ``A_in`` stacks the finite upper rows and the negated finite lower rows, so one
+    nonnegative multiplier per row maps back to OSQP's sign convention in :meth:`duals`.
+    """
+
+    def __init__(self, data):
+        A = data.A.tocsr()
+        self.n_rows = A.shape[0]
+        self.eq = np.flatnonzero(data.l == data.u)
+        self.up = np.flatnonzero((data.l != data.u) & np.isfinite(data.u))
+        self.lo = np.flatnonzero((data.l != data.u) & np.isfinite(data.l))
+        self.A_eq, self.b_eq = A[self.eq], data.u[self.eq]
+        self.A_in = sp.vstack([A[self.up], -A[self.lo]], format="csr")
+        self.b_in = np.concatenate([data.u[self.up], -data.l[self.lo]])
+
+    def duals(self, z_eq, z_in) -> np.ndarray:
+        """Row duals ``y`` (Lagrangian + y'(A x)) from the multipliers of the two blocks."""
+        y = np.zeros(self.n_rows)
+        y[self.eq] += z_eq
+        y[self.up] += z_in[:self.up.size]
+        y[self.lo] -= z_in[self.up.size:]
+        return y
 
 
 class ClarabelBackend:
@@ -163,11 +178,14 @@ class ClarabelBackend:
         import clarabel
 
         t0 = time.perf_counter()
-        A, b, eq, up, lo = _split_rows(data)
+        form = _ConeForm(data)
+        A = sp.vstack([form.A_eq, form.A_in], format="csc")
+        b = np.concatenate([form.b_eq, form.b_in])
         settings = clarabel.DefaultSettings()
         for k, v in self.settings.items():
             setattr(settings, k, v)
-        cones = [clarabel.ZeroConeT(eq.size), clarabel.NonnegativeConeT(up.size + lo.size)]
+        n_eq = form.eq.size
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(form.b_in.size)]
         sol = clarabel.DefaultSolver(data.P, data.q, A, b, cones, settings).solve()
         status = str(sol.status)
         ok = status.endswith("Solved") or status.endswith("AlmostSolved")
@@ -175,10 +193,7 @@ class ClarabelBackend:
         y = None
         if ok:
             z = np.asarray(sol.z)
-            y = np.zeros(data.A.shape[0])
-            y[eq] += z[:eq.size]
-            y[up] += z[eq.size:eq.size + up.size]
-            y[lo] -= z[eq.size + up.size:]
+            y = form.duals(z[:n_eq], z[n_eq:])
         return QPSolution(ok, x, y, status, int(sol.iterations), time.perf_counter() - t0)
 
 
@@ -215,17 +230,8 @@ class CvxpyBackend:
         n = data.P.shape[0]
         x = cp.Variable(n)
         Pfull = (data.P + data.P.T - sp.diags(data.P.diagonal())).tocsc()
-        A = data.A.tocsr()
-        eq = data.l == data.u
-        up = ~eq & np.isfinite(data.u)
-        lo = ~eq & np.isfinite(data.l)
-        cons = []
-        if eq.any():
-            cons.append(A[eq] @ x == data.u[eq])
-        if up.any():
-            cons.append(A[up] @ x <= data.u[up])
-        if lo.any():
-            cons.append(A[lo] @ x >= data.l[lo])
+        form = _ConeForm(data)
+        cons = [form.A_eq @ x == form.b_eq, form.A_in @ x <= form.b_in]
         if self.extra_constraints is not None:
             cons += list(self.extra_constraints(x))
         prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(x, cp.psd_wrap(Pfull)) + data.q @ x), cons)
@@ -236,12 +242,7 @@ class CvxpyBackend:
         ok = prob.status in ("optimal", "optimal_inaccurate") and x.value is not None
         y = None
         if ok:
-            y = np.zeros(A.shape[0])
-            k = 0
-            for mask, sign in ((eq, 1.0), (up, 1.0), (lo, -1.0)):
-                if mask.any():
-                    y[mask] += sign * np.asarray(cons[k].dual_value)
-                    k += 1
+            y = form.duals(np.asarray(cons[0].dual_value), np.asarray(cons[1].dual_value))
         stats = prob.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
         return QPSolution(ok, np.asarray(x.value) if ok else None, y, prob.status, iters,

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .indirect import PointMassOCP
+from .indirect import PointMassOCP, check_history
 
 __all__ = ["Certificate", "certify", "estimate_costates", "DEFAULT_THRESHOLDS"]
 
@@ -107,21 +107,7 @@ class Certificate:
 
 
 def _check_trajectory(pm, t, x, u):
-    t = np.asarray(t, float)
-    x = np.asarray(x, float)
-    u = np.asarray(u, float)
-    if t.ndim != 1 or t.size < 3:
-        raise ValueError(f"t must be 1-D with at least 3 times, got shape {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError("t must be finite and strictly increasing")
-    if abs(t[0]) > 1e-9 * max(1.0, pm.tf) or abs(t[-1] - pm.tf) > 1e-6 * max(1.0, pm.tf):
-        raise ValueError(f"t must run from 0 to tf = {pm.tf} s, got {t[0]} .. {t[-1]}")
-    if x.shape != (t.size, 3) or not np.all(np.isfinite(x)):
-        raise ValueError(f"x must be finite with shape ({t.size}, 3), got {x.shape}")
-    if u.shape != (t.size, 2) or not np.all(np.isfinite(u)):
-        raise ValueError(f"u must be finite with shape ({t.size}, 2), got {u.shape}")
-    if np.any(x[:, 0] <= 0):
-        raise ValueError("x[:, 0] (V) must be > 0 m/s")
+    t, x, u = check_history(pm.tf, t, {"x": (x, 3), "u": (u, 2)}, min_times=3)
     return t, x, u
 
 

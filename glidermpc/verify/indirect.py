@@ -320,21 +320,50 @@ def augmented_rhs(pm: PointMassOCP):
     return F
 
 
-def _check_guess(guess_t, guess_x, guess_lam, tf):
-    t = np.asarray(guess_t, float)
-    x = np.asarray(guess_x, float)
-    lam = np.asarray(guess_lam, float)
-    if t.ndim != 1 or t.size < 2:
-        raise ValueError(f"guess_t must be 1-D with at least 2 times, got shape {t.shape}")
-    if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
-        raise ValueError("guess_t must be finite and strictly increasing")
+def check_history(tf, t, arrays, t_name="t", min_times=2):
+    """Validate a time grid from 0 to ``tf`` and the histories sampled on it.
+
+    Parameters
+    ----------
+    tf : float
+        Final time [s].
+    t : array_like
+        Times, 1-D, finite, strictly increasing, from 0 to ``tf``.
+    arrays : dict
+        Name -> ``(array, width)``: each must be finite with shape ``(len(t), width)``. The first
+        one's column 0 is the speed V and must be positive.
+    t_name : str
+        Name of ``t`` in error messages.
+    min_times : int
+        Fewest times accepted.
+
+    Returns
+    -------
+    list of ndarray
+        ``t`` and the arrays, as float arrays.
+    """
+    t = np.asarray(t, float)
+    if t.ndim != 1 or t.size < min_times:
+        raise ValueError(f"{t_name} must be 1-D with at least {min_times} times, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"{t_name} must be finite and strictly increasing")
     if abs(t[0]) > 1e-9 * max(1.0, tf) or abs(t[-1] - tf) > 1e-6 * max(1.0, tf):
-        raise ValueError(f"guess_t must run from 0 to tf = {tf} s, got {t[0]} .. {t[-1]}")
-    for name, a in (("guess_x", x), ("guess_lam", lam)):
-        if a.shape != (t.size, 3) or not np.all(np.isfinite(a)):
-            raise ValueError(f"{name} must be finite with shape ({t.size}, 3), got {a.shape}")
-    if np.any(x[:, 0] <= 0):
-        raise ValueError("guess_x[:, 0] (V) must be > 0 m/s")
+        raise ValueError(f"{t_name} must run from 0 to tf = {tf} s, got {t[0]} .. {t[-1]}")
+    out = [t]
+    for name, (value, width) in arrays.items():
+        a = np.asarray(value, float)
+        if a.shape != (t.size, width) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite with shape ({t.size}, {width}), got {a.shape}")
+        out.append(a)
+    first = next(iter(arrays))
+    if np.any(out[1][:, 0] <= 0):
+        raise ValueError(f"{first}[:, 0] (V) must be > 0 m/s")
+    return out
+
+
+def _check_guess(guess_t, guess_x, guess_lam, tf):
+    t, x, lam = check_history(tf, guess_t, {"guess_x": (guess_x, 3), "guess_lam": (guess_lam, 3)},
+                              t_name="guess_t")
     t = t.copy()
     t[0], t[-1] = 0.0, tf
     return t, x, lam

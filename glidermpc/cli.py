@@ -1,4 +1,4 @@
-"""The ``glidermpc`` command: steady glides and optimal pull-ups from the shell.
+"""The glidermpc command: steady glides and optimal pull-ups from the shell.
 
 Degrees, cc/s and kg appear here, at the edge; everything below is SI.
 """

@@ -164,6 +164,12 @@ def main(argv=None) -> int:
     except (ValueError, TypeError) as exc:
         print(f"glidermpc {args.command}: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader (say, `| head`) closed the pipe: stop quietly, as shell tools do
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     return 2
 
 

@@ -7,7 +7,8 @@ import pytest
 MODULES = ["glidermpc.params", "glidermpc.units", "glidermpc.models.base", "glidermpc.models.point_mass",
            "glidermpc.models.rigid_body", "glidermpc.steady", "glidermpc.problem", "glidermpc.discretize",
            "glidermpc.cost", "glidermpc.qp.assemble", "glidermpc.qp.backends", "glidermpc.scp",
-           "glidermpc.schedule", "glidermpc.pullup", "glidermpc.guess", "glidermpc.edges", "glidermpc.plots"]
+           "glidermpc.schedule", "glidermpc.pullup", "glidermpc.guess", "glidermpc.edges", "glidermpc.plots",
+           "glidermpc.commands._args", "glidermpc.commands.steady", "glidermpc.commands.pullup"]
 
 
 def _public_callables():

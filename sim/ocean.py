@@ -110,7 +110,17 @@ class Ocean:
         return self._amp * np.cos(self._k * z - self._om * t + self._ph).sum(axis=-1)
 
     def w(self, z, t, x=0.0):
-        """Vertical water velocity [m/s], positive up: steady + internal waves + plume."""
+        """Vertical water velocity [m/s], positive up: steady + internal waves + plume.
+
+        Parameters
+        ----------
+        z : float or ndarray
+            Depth [m], positive down.
+        t : float
+            Time [s].
+        x : float or ndarray
+            Range [m] (the plume is local in range).
+        """
         c = self.config
         out = c.w_steady + self.internal_waves(z, t)
         if c.plume_w != 0.0:

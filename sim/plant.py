@@ -123,7 +123,21 @@ class Plant:
         return ds
 
     def integrate(self, t: float, s: np.ndarray, dt: float, rate_xcm: float, rate_vb: float) -> np.ndarray:
-        """Integrate from ``t`` over ``dt`` with fixed-step RK4 (steps <= ``max_step``)."""
+        """Integrate from ``t`` over ``dt`` with fixed-step RK4 (steps <= ``max_step``).
+
+        Parameters
+        ----------
+        t : float
+            Start time [s].
+        s : ndarray
+            Plant state at ``t``.
+        dt : float
+            Duration [s].
+        rate_xcm : float
+            Battery (centre-of-mass) rate held over the step [m/s].
+        rate_vb : float
+            Pump (ballast volume) rate held over the step [m^3/s].
+        """
         n = max(1, int(math.ceil(dt / self.config.max_step - 1e-9)))
         h = dt / n
         s = np.array(s, dtype=float)

@@ -1,14 +1,22 @@
 """Meta-tests: public functions document their arguments; unknown keyword arguments raise."""
 import importlib
 import inspect
+import pkgutil
 
 import pytest
 
-MODULES = ["glidermpc.params", "glidermpc.units", "glidermpc.models.base", "glidermpc.models.point_mass",
-           "glidermpc.models.rigid_body", "glidermpc.steady", "glidermpc.problem", "glidermpc.discretize",
-           "glidermpc.cost", "glidermpc.qp.assemble", "glidermpc.qp.backends", "glidermpc.scp",
-           "glidermpc.schedule", "glidermpc.pullup", "glidermpc.guess", "glidermpc.edges", "glidermpc.plots",
-           "glidermpc.commands._args", "glidermpc.commands.steady", "glidermpc.commands.pullup"]
+def _modules():
+    """Every module of the library and of sim/ (new modules are covered without editing this list)."""
+    import glidermpc
+    import sim
+
+    for pkg in (glidermpc, sim):
+        yield pkg.__name__
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            yield info.name
+
+
+MODULES = sorted(_modules())
 
 
 def _public_callables():

@@ -4,9 +4,9 @@ from __future__ import annotations
 import math
 import sys
 
-__all__ = ["register", "run"]
-
 from ._args import add_point_mass_problem_flags, point_mass_problem
+
+__all__ = ["register", "run"]
 
 
 def register(sub):

@@ -4,9 +4,9 @@ from __future__ import annotations
 import math
 import sys
 
-__all__ = ["register", "run"]
-
 from ._args import finite, positive
+
+__all__ = ["register", "run"]
 
 
 def register(sub):

@@ -270,7 +270,13 @@ class PointMassOCP:
         return float(per.sum()), fixed
 
     def bc_residual(self, ya, yb):
-        """Boundary conditions of the BVP: x(0) = x0, and x_i(tf) = xf_i or lam_i(tf) = 0."""
+        """Boundary conditions of the BVP: x(0) = x0, and x_i(tf) = xf_i or lam_i(tf) = 0.
+
+        Parameters
+        ----------
+        ya, yb : ndarray, shape (6,)
+            States and costates at t = 0 and t = tf.
+        """
         r_end = np.where(self.free_final | self.redundant_final, yb[3:], yb[:3] - self.xf)
         return np.concatenate([ya[:3] - self.x0, r_end])
 

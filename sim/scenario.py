@@ -1,7 +1,8 @@
 """Scenarios as TOML files, validated when loaded.
 
 A scenario file has the sections ``[scenario]``, ``[vehicle]``, ``[run]``, ``[pump]``,
-``[battery]``, ``[sensors.<channel>]``, ``[ocean]`` and ``[plant]``. Every key but the
+``[battery]``, ``[sensors.<channel>]``, ``[ocean]``, ``[plant]`` and ``[success]`` (the
+thresholds a closed-loop run must meet, :class:`SuccessConfig`). Every key but the
 vehicle's names its unit in its suffix (``rate_max_ccps``, ``travel_max_in``, ``alpha_deg``,
 ``noise_cm``...); values are converted to SI on loading. ``[vehicle]`` takes
 :class:`~glidermpc.params.GliderParams` field names with SI values. An unknown key, a known
@@ -25,7 +26,7 @@ from .ocean import OceanConfig, unit_field
 from .plant import PlantConfig
 from .sensors import SensorsConfig
 
-__all__ = ["RunConfig", "Scenario", "load_scenario", "scenario_from_dict", "estimator_config", "SCENARIO_DIR",
+__all__ = ["RunConfig", "SuccessConfig", "Scenario", "load_scenario", "scenario_from_dict", "estimator_config", "SCENARIO_DIR",
            "UNIT_SUFFIXES"]
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
@@ -44,6 +45,7 @@ UNIT_SUFFIXES = {
     "kg/m^4": {"kgm4": 1.0},
     "1/s": {"ps": 1.0},
     "1/Pa": {"ppa": 1.0},
+    "N": {"N": 1.0},
 }
 
 
@@ -62,6 +64,27 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class SuccessConfig:
+    """What a closed-loop pull-up must achieve to count as a success (all must hold).
+
+    The target is the steady climb glide of ``[run]`` (V, -alpha); the terminal errors are the
+    true state's at the end of the manoeuvre (t = ``run.duration``) against it. Defaults are
+    assumed engineering tolerances (no published Slocum figure): a climb that holds its speed to
+    5 cm/s, its pitch to 2 deg, its angle of attack to 1 deg and its net weight to 0.3 N (about
+    30 g, a tenth of the slocum-shallow pump range) has been reached.
+    """
+
+    alpha_margin: float = unit_field(math.radians(7.0), "rad",
+                                     "stall margin: |alpha| must stay at or below it (REALISM.md, assumed)", 1e-6)
+    time_beyond_margin_max: float = unit_field(0.0, "s", "time |alpha| may spend beyond the margin", 0.0)
+    V_tol: float = unit_field(0.05, "m/s", "largest |V(tf) - V_climb|", 0.0)
+    theta_tol: float = unit_field(math.radians(2.0), "rad", "largest |theta(tf) - theta_climb|", 0.0)
+    alpha_tol: float = unit_field(math.radians(1.0), "rad", "largest |alpha(tf) - alpha_climb|", 0.0)
+    W_tol: float = unit_field(0.3, "N", "largest |W(tf) - W_climb| of the true net weight", 0.0)
+    depth_overshoot_max: float = unit_field(1000.0, "m", "largest depth below the start depth", 0.0)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete closed-loop setting (all SI)."""
 
@@ -74,6 +97,7 @@ class Scenario:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     ocean: OceanConfig = field(default_factory=OceanConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
+    success: SuccessConfig = field(default_factory=SuccessConfig)
 
     @property
     def model(self) -> RigidBodyModel:
@@ -182,7 +206,7 @@ def _plain(value, name, kind):
 
 
 _SECTIONS = {"vehicle": GliderParams, "run": RunConfig, "pump": PumpConfig, "battery": BatteryConfig,
-             "sensors": SensorsConfig, "ocean": OceanConfig, "plant": PlantConfig}
+             "sensors": SensorsConfig, "ocean": OceanConfig, "plant": PlantConfig, "success": SuccessConfig}
 
 
 def scenario_from_dict(data: dict, default_name: str = "scenario") -> Scenario:

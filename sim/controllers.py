@@ -1,0 +1,270 @@
+"""Controllers for the closed loop, all with the verb ``step(t, x_hat) -> (UX [m/s], UW [N/s])``.
+
+* :class:`OpenLoopReplay`: the offline optimum's controls replayed by the clock, blind to the
+  estimate.
+* :class:`SlocumPD`: today's practice (REALISM.md): the pump at the report's fixed rate all
+  along, a pitch set-point change from the dive's to the climb's pitch at half time, held by a
+  deadbanded PD loop on the battery position like the Slocum's.
+* :class:`MPCController`: the receding-horizon MPC of :mod:`glidermpc.mpc` behind the same verb.
+
+:func:`make_controller` builds any of them by name for a scenario.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["OpenLoopReplay", "SlocumPD", "MPCController", "make_controller", "CONTROLLERS"]
+
+#: Controller names of :func:`make_controller` and ``glidermpc simulate --controller``.
+CONTROLLERS = ("mpc", "open-loop", "slocum-pd")
+
+INCH = 0.0254
+
+
+def _check_cycle(cycle):
+    if isinstance(cycle, bool) or not isinstance(cycle, (int, float)) or not math.isfinite(cycle) or cycle <= 0:
+        raise ValueError(f"cycle must be a finite number of seconds > 0, got {cycle!r}")
+    return float(cycle)
+
+
+class OpenLoopReplay:
+    """Replay a schedule's controls by time, whatever the estimate says.
+
+    The actuators hold a rate over each cycle, so the command at ``t`` is the schedule's mean
+    control over ``[t, t + cycle]`` (exact: midpoint rule between the schedule's nodes, where
+    its control is linear or constant). Then each cycle ends with the schedule's battery
+    position and net weight, as far as the actuators allow. After ``tf`` it commands zero rates.
+
+    Parameters
+    ----------
+    schedule : Schedule
+        The offline plan (rigid body: controls UX [m/s], UW [N/s]).
+    cycle : float
+        Flight-computer cycle [s].
+    """
+
+    name = "open-loop"
+
+    def __init__(self, schedule, cycle: float):
+        if not callable(getattr(schedule, "control_at", None)):
+            raise TypeError("schedule must have control_at(t) (a glidermpc Schedule)")
+        self.schedule = schedule
+        self.reference = schedule
+        self.cycle = _check_cycle(cycle)
+        self.tf = float(schedule.t[-1])
+        self._nodes = np.asarray(schedule.t, float)
+
+    def mean_control(self, a: float, b: float) -> np.ndarray:
+        """The schedule's mean control over ``[a, b]`` (zero outside ``[0, tf]``).
+
+        Parameters
+        ----------
+        a, b : float
+            Window [s], ``a < b``.
+        """
+        lo, hi = max(a, 0.0), min(b, self.tf)
+        if hi <= lo:
+            return np.zeros(2)
+        inner = self._nodes[(self._nodes > lo) & (self._nodes < hi)]
+        br = np.concatenate([[lo], inner, [hi]])
+        mid = 0.5 * (br[:-1] + br[1:])
+        u = np.asarray(self.schedule.control_at(mid), float).reshape(len(mid), -1)
+        return (u * np.diff(br)[:, None]).sum(axis=0) / (b - a)
+
+    def step(self, t, x_hat):
+        """The command for the cycle starting at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Manoeuvre time [s].
+        x_hat : array_like
+            Ignored (open loop).
+        """
+        return self.mean_control(float(t), float(t) + self.cycle)
+
+
+class SlocumPD:
+    """Today's practice: fixed pump rate, pitch set-point change at half time, deadbanded PD.
+
+    Pump: the report's fixed rate ``UW = (W_climb - W_dive) / tf`` over ``[0, tf]`` (a
+    constant swing of the bladder, nominal conversion; the flight computer does not know the
+    density), zero after.
+
+    Battery: the pitch set-point is the steady dive's pitch before ``switch_time`` and the
+    steady climb's after. Each cycle, when the pitch error ``e = theta - theta_ref`` exceeds the
+    deadband, the battery is moved by ``kp * e + kd * de/dt`` (forward when the nose is too high),
+    at most ``max_correction`` per cycle; inside the deadband it stays. The pitch rate is the
+    difference of the last two pitch estimates over the cycle (the Slocum has no rate gyro).
+
+    Defaults are the Slocum masterdata's (REALISM.md): gain 3 in of battery per rad of pitch
+    error (``u_pitch_ap_gain = -3`` with the error taken the other way round), D gain 1 in s/rad
+    (``u_pitch_ap_dgain``), deadband 3 deg (``u_pitch_ap_deadband``), at most 0.2 in per
+    correction (``u_pitch_max_delta_battpos``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies the glides, tf, cycle and the battery's mass ratio.
+    kp : float
+        Battery travel per pitch error [m/rad], >= 0.
+    kd : float
+        Battery travel per pitch rate [m s/rad], >= 0.
+    deadband : float
+        Pitch error below which nothing moves [rad], >= 0.
+    max_correction : float
+        Largest battery move per cycle [m], > 0.
+    switch_time : float, optional
+        When the set-point changes [s]; default half of ``run.duration``.
+    pump_rate : float, optional
+        Fixed UW [N/s]; default the report's ``(W_climb - W_dive) / tf``.
+    """
+
+    name = "slocum-pd"
+
+    def __init__(self, scenario, kp: float = 3.0 * INCH, kd: float = 1.0 * INCH, deadband: float = math.radians(3.0),
+                 max_correction: float = 0.2 * INCH, switch_time=None, pump_rate=None):
+        for key, v, lo in (("kp", kp, 0.0), ("kd", kd, 0.0), ("deadband", deadband, 0.0)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
+                raise ValueError(f"{key} must be a finite number >= {lo}, got {v!r}")
+        if not (isinstance(max_correction, (int, float)) and math.isfinite(max_correction) and max_correction > 0):
+            raise ValueError(f"max_correction must be a finite number of metres > 0, got {max_correction!r}")
+        self.scenario = scenario
+        self.tf = scenario.run.duration
+        self.cycle = scenario.run.cycle
+        x0, xf = scenario.boundary_states()
+        self.theta_dive, self.theta_climb = float(x0[2]), float(xf[2])
+        self.kp, self.kd, self.deadband, self.max_correction = float(kp), float(kd), float(deadband), float(max_correction)
+        self.switch_time = self.tf / 2.0 if switch_time is None else float(switch_time)
+        self.pump_rate = (xf[4] - x0[4]) / self.tf if pump_rate is None else float(pump_rate)
+        self.ratio = scenario.battery.mass / scenario.vehicle.m
+        self._last = None
+        self.stats = {"corrections": 0, "deadband_holds": 0}
+
+    def pitch_reference(self, t: float) -> float:
+        """The pitch set-point at ``t`` [rad].
+
+        Parameters
+        ----------
+        t : float
+            Manoeuvre time [s].
+        """
+        return self.theta_dive if t < self.switch_time else self.theta_climb
+
+    def step(self, t, x_hat):
+        """The command for the cycle starting at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Manoeuvre time [s].
+        x_hat : array_like
+            Estimated model state; only the pitch ``x_hat[2]`` is used.
+        """
+        t = float(t)
+        theta = float(np.asarray(x_hat, float)[2])
+        e = theta - self.pitch_reference(t)
+        rate = 0.0 if self._last is None or t <= self._last[0] else (theta - self._last[1]) / (t - self._last[0])
+        self._last = (t, theta)
+        ux = 0.0
+        if abs(e) > self.deadband:
+            move = float(np.clip(self.kp * e + self.kd * rate, -self.max_correction, self.max_correction))
+            ux = self.ratio * move / self.cycle
+            self.stats["corrections"] += 1
+        else:
+            self.stats["deadband_holds"] += 1
+        uw = self.pump_rate if t < self.tf else 0.0
+        return np.array([ux, uw])
+
+
+class MPCController:
+    """The receding-horizon MPC (:class:`glidermpc.mpc.MPC`) behind the loop's verb.
+
+    Parameters
+    ----------
+    mpc : glidermpc.mpc.MPC
+        The controller; its ``step``, ``plan``, ``stats`` and ``inject_failure`` are passed on.
+    reference : Schedule, optional
+        The offline schedule it tracks (for plots and metrics).
+    """
+
+    name = "mpc"
+
+    def __init__(self, mpc, reference=None):
+        self.mpc = mpc
+        self.reference = reference if reference is not None else getattr(mpc, "reference", None)
+
+    def step(self, t, x_hat):
+        """The MPC's command for the cycle starting at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Manoeuvre time [s].
+        x_hat : array_like
+            Estimated model state (V, alpha, theta, q, W, Xcm).
+        """
+        return np.asarray(self.mpc.step(float(t), np.asarray(x_hat, float)), float)
+
+    @property
+    def plan(self):
+        """The MPC's latest plan ``(t, X, U)``, or None."""
+        return getattr(self.mpc, "plan", None)
+
+    @property
+    def stats(self):
+        """The MPC's counters and timers."""
+        return getattr(self.mpc, "stats", {})
+
+    def inject_failure(self, n: int = 1):
+        """Make the next ``n`` QP solves fail (passed to the MPC).
+
+        Parameters
+        ----------
+        n : int
+            Number of failing solves.
+        """
+        self.mpc.inject_failure(n=n)
+
+
+def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settings=None):
+    """Build a controller by name for a scenario.
+
+    Parameters
+    ----------
+    name : {"mpc", "open-loop", "slocum-pd"}
+        Which controller.
+    scenario : Scenario
+        The scenario flown.
+    schedule : Schedule, optional
+        The offline optimum (needed by ``mpc`` and ``open-loop``; built with
+        :func:`sim.planning.offline_schedule` when absent).
+    problem : OptimalControlProblem, optional
+        The MPC's problem (actuator limits as bounds); default
+        :func:`sim.planning.offline_problem`.
+    mpc_settings : MPCSettings, optional
+        The MPC's settings.
+
+    Returns
+    -------
+    object
+        A controller with ``step(t, x_hat)``.
+    """
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+    if name == "slocum-pd":
+        return SlocumPD(scenario)
+    from .planning import offline_problem, offline_schedule
+
+    if problem is None:
+        problem = offline_problem(scenario)
+    if schedule is None:
+        schedule = offline_schedule(scenario, problem=problem)
+    if name == "open-loop":
+        return OpenLoopReplay(schedule, scenario.run.cycle)
+    from glidermpc.mpc import MPC, MPCSettings
+
+    mpc = MPC(problem, schedule, settings=mpc_settings if mpc_settings is not None else MPCSettings())
+    return MPCController(mpc, reference=schedule)

@@ -13,7 +13,8 @@ import numpy as np
 
 from .models import PointMassModel, RigidBodyModel
 
-__all__ = ["straight_line_guess", "dive_then_climb_guess", "GUESS_SHAPES"]
+__all__ = ["straight_line_guess", "dive_then_climb_guess", "GUESS_SHAPES", "rigid_from_point_mass",
+           "point_mass_mapped_guess", "rigid_straight_guess", "RIGID_GUESS_SHAPES"]
 
 
 def _controls_for(model, t, X):
@@ -101,3 +102,127 @@ def dive_then_climb_guess(disc, dive_deg=None, speed_gain=None):
 
 #: Named guess shapes for the point-mass pull-up.
 GUESS_SHAPES = {"straight": straight_line_guess, "dive-then-climb": dive_then_climb_guess}
+
+
+# -- the rigid body ----------------------------------------------------------------------
+
+
+def _check_rigid(disc, who):
+    if not isinstance(disc.problem.model, RigidBodyModel):
+        raise TypeError(f"{who} is for the rigid-body model, got {type(disc.problem.model).__name__}")
+
+
+def _rigid_controls(disc, X):
+    """Control nodes that make the guess's Xcm and W histories hold, with fixed controls kept."""
+    t = disc.t
+    U = np.stack([np.gradient(X[:, 5], t), np.gradient(X[:, 4], t)], axis=1)
+    return _with_fixed_controls(disc, _fit_control_nodes(disc, U))
+
+
+def rigid_from_point_mass(params, t, V, gamma, alpha, W):
+    """Rigid-body states that fly a point-mass history: theta = gamma + alpha, q = dtheta/dt, and
+    the Xcm that makes the pitch-moment equation hold exactly (Munk, Ma, Mq and Iyy dq/dt).
+
+    Parameters
+    ----------
+    params : GliderParams
+        The rigid body's parameters.
+    t : ndarray
+        Times [s], shape ``(n,)``, increasing.
+    V, gamma, alpha, W : ndarray
+        Speed [m/s], flight-path angle [rad], angle of attack [rad] and net weight [N] at ``t``.
+
+    Returns
+    -------
+    ndarray
+        States ``(V, alpha, theta, q, W, Xcm)``, shape ``(n, 6)``.
+    """
+    p = params
+    t, V, gamma, alpha, W = (np.asarray(a, float) for a in (t, V, gamma, alpha, W))
+    theta = gamma + alpha
+    q = np.gradient(theta, t)
+    qdot = np.gradient(q, t)
+    qS = 0.5 * p.rho * p.S * V * V
+    if p.pitch_damping == "printed":
+        Mq = p.CMq * qS * p.c
+    else:
+        Mq = p.CMq * qS * p.c * p.c / (2.0 * V)
+    moment = (p.mw - p.mu) * V * V * np.sin(alpha) * np.cos(alpha) + p.CMa * qS * p.c * alpha + Mq * q
+    Xcm = (moment - p.Iyy * qdot) / (p.m * p.g * np.cos(theta)) - p.Zcm * np.tan(theta)
+    return np.stack([V, alpha, theta, q, W, Xcm], axis=1)
+
+
+def point_mass_mapped_guess(disc, blend_s=2.0, r_alpha=100.0, intervals=50):
+    """Rigid-body guess from the 3-state optimum with the same V, gamma and W end conditions.
+
+    The 3-state problem (alpha a control; the pump fixed at the same constant rate when the
+    rigid body's pump is fixed, else free with Ralpha = RU = 100) is solved on ``intervals``
+    intervals, and its alpha(t), gamma(t), V(t), W(t) are mapped by
+    :func:`rigid_from_point_mass`. alpha, a control there and a state here, jumps at the
+    ends; it is blended into the rigid body's end values over ``blend_s`` seconds.
+
+    Parameters
+    ----------
+    disc : Discretization
+        The discretised rigid-body problem.
+    blend_s : float
+        Time constant of the blend of alpha into its end values [s], > 0.
+    r_alpha : float
+        Ralpha of the 3-state problem, > 0.
+    intervals : int
+        Intervals of the 3-state solve, >= 2 (its result is interpolated onto ``disc``).
+
+    Returns
+    -------
+    tuple of ndarray
+        States ``(N + 1, 6)`` and control nodes; raises RuntimeError when the 3-state
+        problem does not converge.
+    """
+    from .pullup import report_problem, solve_pullup
+
+    _check_rigid(disc, "point_mass_mapped_guess")
+    if not (math.isfinite(blend_s) and blend_s > 0):
+        raise ValueError(f"blend_s must be a finite number of seconds > 0, got {blend_s!r}")
+    prob = disc.problem
+    p = prob.model.params
+    x0, xf, tf = prob.x0, prob.xf, prob.tf
+    fixed_pump = 1 in prob.fixed_controls and np.ndim(prob.fixed_controls[1]) == 0
+    pm = report_problem(tf=tf, N=intervals, r_alpha=r_alpha, V0=x0[0], gamma0=x0[2] - x0[1], Wt0=x0[4] / p.m,
+                        Vf=xf[0], gammaf=xf[2] - xf[1], Wtf=xf[4] / p.m, fixed_pump=fixed_pump, params=p)
+    sched = solve_pullup(pm, fly_out=False)
+    if not sched.success:
+        raise RuntimeError(f"the 3-state problem behind the guess did not converge: {sched.message}")
+    t = disc.t
+    Xp = sched.state_at(t)
+    alpha = sched.control_at(t)[:, 0]
+    alpha = (alpha + (x0[1] - alpha[0]) * np.exp(-t / blend_s)
+             + (xf[1] - alpha[-1]) * np.exp(-(tf - t) / blend_s))
+    if 1 in prob.fixed_controls:
+        rate = np.broadcast_to(prob.fixed_controls[1], (disc.n_unodes,))
+        rate_nodes = rate if disc.n_unodes == disc.n_nodes else np.append(rate, rate[-1])
+        W = x0[4] + np.concatenate([[0.0], np.cumsum(0.5 * (rate_nodes[1:] + rate_nodes[:-1]) * np.diff(t))])
+    else:
+        W = Xp[:, 2] * p.m
+    X = rigid_from_point_mass(p, t, Xp[:, 0], Xp[:, 1], alpha, W)
+    X[0], X[-1] = x0, xf
+    return X, _rigid_controls(disc, X)
+
+
+def rigid_straight_guess(disc):
+    """States on the straight line from x0 to xf (q = 0); controls that hold Xcm and W.
+
+    Parameters
+    ----------
+    disc : Discretization
+        The discretised rigid-body problem.
+    """
+    _check_rigid(disc, "rigid_straight_guess")
+    prob = disc.problem
+    s = (disc.t / prob.tf)[:, None]
+    X = (1 - s) * prob.x0 + s * prob.xf
+    X[:, 3] = np.gradient(X[:, 2], disc.t)
+    return X, _rigid_controls(disc, X)
+
+
+#: Named guess shapes for the rigid-body pull-up.
+RIGID_GUESS_SHAPES = {"point-mass": point_mass_mapped_guess, "straight": rigid_straight_guess}

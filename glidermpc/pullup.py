@@ -11,13 +11,14 @@ import time
 import numpy as np
 
 from .discretize import MultipleShooting
-from .models import PointMassModel
+from .models import PointMassModel, RigidBodyModel
 from .params import SLOCUM_REPORT, GliderParams
 from .problem import OptimalControlProblem
 from .schedule import Schedule
 from .scp import SCPSettings, SCPSolver, SCPStatus
 
-__all__ = ["report_problem", "solve_pullup", "STRATEGIES", "REPORT_BC"]
+__all__ = ["report_problem", "solve_pullup", "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC",
+           "RIGID_SCP_DEFAULTS", "default_settings"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
 REPORT_BC = {"V0": 0.77, "gamma0": math.radians(-12.7), "Wt0": 0.124,
@@ -30,6 +31,34 @@ STRATEGIES = {
     "straight": ("straight",),
     "multistart": ("dive-then-climb", "straight", "shallow-dive", "deep-dive"),  # keep the best
 }
+
+#: Initial-guess strategies for the rigid body (:mod:`glidermpc.guess`): the shapes each tries.
+RIGID_STRATEGIES = {
+    "auto": ("point-mass", "straight"),             # the mapped 3-state optimum; straight line if that fails
+    "point-mass": ("point-mass",),
+    "straight": ("straight",),
+    "multistart": ("point-mass", "straight", "point-mass-quick"),  # keep the best
+}
+
+#: SCP settings for the rigid body when none are given. From the mapped guess the default L1
+#: penalty (1e3) sits for about 30 iterations on a point that trades a defect for cost before
+#: the engine raises it; starting at 1e4 halves the iterations (79 -> 40) to the same optimum.
+RIGID_SCP_DEFAULTS = {"penalty": 1e4}
+
+
+def default_settings(problem, **overrides) -> SCPSettings:
+    """The SCP settings :func:`solve_pullup` uses for ``problem`` when none are given.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem (its model chooses the defaults: :data:`RIGID_SCP_DEFAULTS` for the rigid body).
+    **overrides
+        Further :class:`~glidermpc.scp.SCPSettings` fields (for example ``verbose=True``).
+    """
+    base = dict(RIGID_SCP_DEFAULTS) if isinstance(problem.model, RigidBodyModel) else {}
+    base.update(overrides)
+    return SCPSettings(**base)
 
 
 def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=None, Wt0=None, Vf=None,
@@ -87,8 +116,16 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
 
 
 def _guess(shape, disc):
-    from .guess import dive_then_climb_guess, straight_line_guess
+    from .guess import dive_then_climb_guess, point_mass_mapped_guess, rigid_straight_guess, straight_line_guess
 
+    if isinstance(disc.problem.model, RigidBodyModel):
+        if shape == "point-mass":
+            return point_mass_mapped_guess(disc)
+        if shape == "point-mass-quick":
+            return point_mass_mapped_guess(disc, blend_s=0.5)
+        if shape == "straight":
+            return rigid_straight_guess(disc)
+        raise ValueError(f"unknown rigid-body guess shape {shape!r}")
     if shape == "straight":
         return straight_line_guess(disc)
     if shape == "dive-then-climb":
@@ -126,9 +163,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     problem : OptimalControlProblem
         The problem (see :func:`report_problem`).
     strategy : str
-        Initial-guess strategy, one of :data:`STRATEGIES`; ignored when ``guess`` is given.
-        ``auto`` tries the physically shaped dive-then-climb guess and falls back to a
-        straight line; ``multistart`` runs every shape and keeps the cheapest converged one.
+        Initial-guess strategy, one of :data:`STRATEGIES` (point mass) or
+        :data:`RIGID_STRATEGIES` (rigid body); ignored when ``guess`` is given. ``auto`` tries
+        the physically shaped guess (point mass: dive-then-climb; rigid body: the 3-state
+        optimum mapped onto the rigid body) and falls back to a straight line; ``multistart``
+        runs every shape and keeps the cheapest converged one.
     guess : tuple of ndarray, optional
         Your own initial states and controls on the transcription's nodes.
     solver : {"osqp", "clarabel", "cvxpy"}
@@ -136,7 +175,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     transcription : optional
         Default :class:`~glidermpc.discretize.MultipleShooting` with first-order hold.
     settings : SCPSettings, optional
-        SCP tuning.
+        SCP tuning; default :func:`default_settings` of the problem.
     fly_out : bool
         Re-integrate the result with ``solve_ivp`` (rtol 1e-10) and store the terminal errors.
     progress : callable, optional
@@ -144,20 +183,31 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     """
     if not isinstance(problem, OptimalControlProblem):
         raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
-    if guess is None and strategy not in STRATEGIES:
-        raise ValueError(f"strategy must be one of {sorted(STRATEGIES)}, got {strategy!r}")
+    rigid = isinstance(problem.model, RigidBodyModel)
+    table = RIGID_STRATEGIES if rigid else STRATEGIES
+    if guess is None and strategy not in table:
+        raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
+                         f"got {strategy!r}")
+    if settings is None and rigid:
+        settings = default_settings(problem)
     transcription = transcription if transcription is not None else MultipleShooting()
     disc = transcription.discretize(problem)
     t0 = time.perf_counter()
     if guess is not None:
         shapes = [("user", guess)]
-    elif isinstance(problem.model, PointMassModel):
-        shapes = [(name, None) for name in STRATEGIES[strategy]]
+    elif isinstance(problem.model, (PointMassModel, RigidBodyModel)):
+        shapes = [(name, None) for name in table[strategy]]
     else:
         raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
     best, attempts = None, []
     for name, g in shapes:
-        g = g if g is not None else _guess(name, disc)
+        if g is None:
+            try:
+                g = _guess(name, disc)
+            except RuntimeError as exc:   # a guess that needs a solve of its own may fail
+                attempts.append({"shape": name, "status": "guess_failed", "cost": float("nan"),
+                                 "iterations": 0, "message": str(exc)})
+                continue
         s = SCPSolver(problem, g, transcription=transcription, solver=solver, settings=settings,
                       discretization=disc)
         s.run()
@@ -172,6 +222,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             best, best_name = s, name
         if ok and strategy != "multistart":
             break
+    if best is None:
+        raise RuntimeError(f"no initial guess could be built: {attempts}")
     sched = _schedule(best, best_name, attempts)
     sched.solve_time_s = time.perf_counter() - t0
     if fly_out:

@@ -1,0 +1,174 @@
+"""``glidermpc simulate``: fly a pull-up closed loop in a simulated world (uses ``sim``)."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from ._args import intervals
+
+__all__ = ["register", "run", "result_json"]
+
+CONTROLLER_CHOICES = ("mpc", "open-loop", "slocum-pd")
+
+
+def _seed(text):
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {v}")
+    return v
+
+
+def _delay(text):
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--delay-cycles must be an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--delay-cycles must be an integer >= 0, got {v}")
+    return v
+
+
+def register(sub):
+    """Add the ``simulate`` parser.
+
+    Parameters
+    ----------
+    sub : argparse subparsers
+        Where to add it.
+    """
+    p = sub.add_parser("simulate", help="fly a pull-up closed loop (plant, sensors, EKF, controller, actuators)")
+    p.add_argument("--scenario", default="slocum-shallow",
+                   help="a shipped scenario name (report, slocum-shallow) or a .toml file (default slocum-shallow)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="mpc",
+                   help="mpc (receding horizon on the EKF), open-loop (the offline optimum replayed) or "
+                        "slocum-pd (today's practice: fixed pump rate, pitch PD with deadband); default mpc")
+    p.add_argument("--seed", type=_seed, default=None, help="world seed (default the scenario's)")
+    p.add_argument("--intervals", type=intervals, default=60, help="intervals of the offline plan (default 60)")
+    p.add_argument("--perfect-estimate", action="store_true", help="hand the controller the true state (no EKF)")
+    p.add_argument("--calm", action="store_true", help="switch sensor noise and ocean disturbances off")
+    p.add_argument("--delay-cycles", type=_delay, default=0,
+                   help="cycles before a computed command acts (default 0: from the instant it is computed)")
+    p.add_argument("--json", metavar="PATH", help="write the metrics (and the run's time series) as JSON")
+    p.add_argument("--plot", metavar="PATH", help="write the figure (PNG)")
+    p.set_defaults(run=run)
+
+
+def _clean(obj):
+    """JSON-safe: non-finite floats become null, numpy scalars and arrays plain Python."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def result_json(result, metrics: dict) -> dict:
+    """The JSON document of a run: its metrics plus the time series at the cycle instants.
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+        The run.
+    metrics : dict
+        Its metrics (:func:`sim.metrics.evaluate`).
+    """
+    import numpy as np
+
+    sc = result.scenario
+    g, rho = sc.vehicle.g, sc.pump.rho_ref
+    ratio = sc.battery.mass / sc.vehicle.m
+    deg = 180.0 / math.pi
+    n = result.completed_cycles
+    xt, xh = result.x_true, result.x_hat
+
+    def cols(x):
+        return {"V_mps": x[:, 0], "alpha_deg": x[:, 1] * deg, "theta_deg": x[:, 2] * deg,
+                "q_degps": x[:, 3] * deg, "W_N": x[:, 4], "Xcm_mm": x[:, 5] * 1e3}
+
+    series = {
+        "t_s": result.t, "true": {**cols(xt), "depth_m": result.position[:, 1], "range_m": result.position[:, 0],
+                                  "bladder_volume_cc": result.bladder * 1e6},
+        "estimate": cols(xh),
+        "commands": {"t_s": result.t[:n],
+                     "battery_rate_cmd_inps": result.u_cmd[:n, 0] / ratio / 0.0254,
+                     "battery_rate_applied_inps": result.u_applied[:, 0] / ratio / 0.0254,
+                     "pump_rate_cmd_ccps": result.u_cmd[:n, 1] / (g * rho) * 1e6,
+                     "pump_rate_applied_ccps": result.u_applied[:, 1] / (g * rho) * 1e6},
+        "limits": {"battery_rate_inps": sc.battery.rate_max / 0.0254, "pump_rate_ccps": sc.pump.rate_max * 1e6,
+                   "bladder_volume_cc": [sc.pump.volume_min * 1e6, sc.pump.volume_max * 1e6],
+                   "battery_travel_in": [sc.battery.travel_min / 0.0254, sc.battery.travel_max / 0.0254]},
+    }
+    if result.estimator == "ekf" and result.x_hat_aug is not None:
+        series["estimate"]["depth_m"] = result.x_hat_aug[:, 6]
+        series["estimate"]["w_cmps"] = result.x_hat_aug[:, 7] * 100
+    series["true"]["w_cmps"] = np.asarray(result.w_true) * 100
+    return _clean({**metrics, "units": "SI unless the key names its unit; pump_rate_ccps positive getting heavier",
+                   "series": series})
+
+
+def run(args) -> int:
+    """Plan (if the controller needs it), fly, print the metrics table, write the files.
+
+    Exit code 0 when the run meets the scenario's success thresholds, 1 when it does not (the
+    reasons go to stderr).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed flags.
+    """
+    from sim.closed_loop import run_closed_loop
+    from sim.controllers import make_controller
+    from sim.metrics import summary_table
+    from sim.scenario import load_scenario
+
+    from ..schedule import atomic_write_text
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except FileNotFoundError as exc:
+        raise ValueError(str(exc)) from None
+    schedule = problem = None
+    if args.controller != "slocum-pd":
+        from sim.planning import offline_problem, offline_schedule
+
+        problem = offline_problem(scenario, N=args.intervals)
+        schedule = offline_schedule(scenario, problem=problem)
+        print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)")
+    ctrl = make_controller(args.controller, scenario, schedule=schedule, problem=problem)
+    result = run_closed_loop(scenario, ctrl, seed=args.seed, estimator="perfect" if args.perfect_estimate else "ekf",
+                             calm=args.calm, delay_cycles=args.delay_cycles, reference=schedule)
+    metrics = result.metrics()
+    print(summary_table(metrics))
+    if args.json:
+        atomic_write_text(args.json, json.dumps(result_json(result, metrics), indent=1, allow_nan=False))
+    if args.plot:
+        from sim.figures import plot_closed_loop
+
+        plot_closed_loop(args.plot, result, metrics)
+    if not metrics["success"]:
+        for r in metrics["reasons"]:
+            print(f"glidermpc simulate: {r}", file=sys.stderr)
+        for d in metrics["diagnosis"]:
+            print(f"glidermpc simulate: diagnosis: {d}", file=sys.stderr)
+        return 1
+    return 0

@@ -6,14 +6,20 @@
 * :mod:`.direct_shooting` -- POST-like direct single shooting with piecewise-constant controls
   and exact sensitivities (:func:`solve_direct_shooting`);
 * :mod:`.certificate` -- residuals of the necessary conditions along any candidate solution
-  (:func:`certify`).
+  (:func:`certify`);
+* :mod:`.costates` -- continuous-time costates from the SCP's QP duals (:func:`scp_costates`);
+* :mod:`.compare` -- every method side by side (:func:`compare_methods`, ``glidermpc verify``),
+  and :mod:`.figure` its report-style figure 7.
 
-Point-mass model only. Imports scipy lazily where used.
+The solvers and the certificate are for the point-mass model; :func:`scp_costates` works for
+any model. Imports scipy lazily where used.
 """
 from .certificate import DEFAULT_THRESHOLDS, Certificate, certify, estimate_costates
+from .compare import METHODS, compare_methods
+from .costates import scp_costates
 from .direct_shooting import solve_direct_shooting
 from .indirect import VerifyResult, control_law, solve_indirect_bvp, solve_indirect_shooting
 
 __all__ = ["VerifyResult", "solve_indirect_bvp", "solve_indirect_shooting", "control_law",
            "solve_direct_shooting", "certify", "estimate_costates", "Certificate",
-           "DEFAULT_THRESHOLDS"]
+           "DEFAULT_THRESHOLDS", "scp_costates", "compare_methods", "METHODS"]

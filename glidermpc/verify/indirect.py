@@ -32,7 +32,7 @@ alpha does, so the boundary condition Wt(tf) = Wtf is redundant (it is checked o
 pump rate that cannot reach Wtf raises ``ValueError``), and lamW, which then feeds nothing,
 is left undetermined. Keeping both makes the collocation Jacobian singular, so the BVP
 replaces Wt(tf) = Wtf by the gauge lamW(tf) = 0, and shooting iterates only on
-(lamV(0), lamg(0)), keeping lamW(0) at its guess.
+(lamV(0), lamg(0)) and then shifts lamW to the same gauge.
 
 Free final states (``problem.xf_tol`` = inf for a component) get the transversality
 condition lam_i(tf) = 0 instead of x_i(tf) = xf_i. Finite, non-zero tolerances (a terminal
@@ -558,6 +558,13 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     r = root(residual, lam0_guess[active], method=method, options=opts)
     elapsed = time.perf_counter() - t0
     lam0 = full(np.asarray(r.x, float))
+    if np.any(~active):
+        # a decoupled costate (lamW with the pump held) feeds nothing: shift it to the BVP's
+        # gauge lam_i(tf) = 0, so both indirect methods return the same costates
+        with np.errstate(all="ignore"):
+            s = _integrate(pm, lam0, rtol, atol, guard=False)
+        if s.status == 0 and np.all(np.isfinite(s.y[:6, -1])):
+            lam0[~active] -= s.y[3:6, -1][~active]
     tt = np.linspace(0.0, pm.tf, n_out)
     s = _integrate(pm, lam0, rtol, atol, t_eval=tt, guard=not r.success)
     Y, tt = s.y, s.t           # shorter than n_out if a failed solution left the envelope
@@ -565,7 +572,7 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     cost = float(Y[6, -1] + Y[7, -1])
     cost_fixed = float(sum(Y[6 + j, -1] for j in pm.fixed))
     bc = pm.bc_residual(Y[:6, 0], Y[:6, -1])
-    ok = bool(r.success) and s.status == 0 and bool(np.all(np.abs(bc[3:]) < 1e-6))
+    ok = bool(r.success) and s.status == 0 and bool(np.all(np.abs(bc[3:]) < 1e-6)) and s.t[-1] == pm.tf
     return VerifyResult(
         method="indirect_shooting", status=0 if ok else 1, success=ok, message=str(r.message),
         t=tt, x=Y[:3].T.copy(), lam=Y[3:6].T.copy(), u=u.T.copy(), cost=cost,

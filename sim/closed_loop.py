@@ -202,7 +202,8 @@ def _controller_name(controller) -> str:
 def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None, estimator: str = "ekf",
                     calm: bool = False, noise: bool | None = None, disturbances: bool | None = None,
                     delay_cycles: int = 0, dense_step: float = 0.5, ekf_config=None, P0=None,
-                    reference=None, record_plans: bool = True, catch_errors: bool = True) -> ClosedLoopResult:
+                    reference=None, record_plans: bool = True, catch_errors: bool = True,
+                    dropouts=()) -> ClosedLoopResult:
     """Fly a pull-up closed loop and record it.
 
     Parameters
@@ -239,6 +240,11 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
     catch_errors : bool
         Record an exception from the controller or the world in ``error`` and stop the run
         (the metrics then say so) instead of raising.
+    dropouts : sequence of tuple
+        Windows ``(t_start, t_end)`` or ``(t_start, t_end, channels)`` [s, manoeuvre time] in
+        which the samples of ``channels`` (default all) never reach the estimator: a telemetry
+        or sensor-bus outage on top of the scenario's random faults. Counted in
+        ``world_counts["dropped"]``.
 
     Returns
     -------
@@ -248,6 +254,12 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
         raise TypeError(f"scenario must be a sim.scenario.Scenario, got {type(scenario).__name__}")
     if not callable(getattr(controller, "step", None)):
         raise TypeError("controller must have a step(t, x_hat) method")
+    windows = []
+    for d in dropouts:
+        if not isinstance(d, (tuple, list)) or len(d) not in (2, 3):
+            raise ValueError(f"dropouts must be (t_start, t_end) or (t_start, t_end, channels) tuples, got {d!r}")
+        chans = None if len(d) == 2 else tuple(d[2])
+        windows.append((float(d[0]), float(d[1]), chans))
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
     if isinstance(delay_cycles, bool) or not isinstance(delay_cycles, (int, np.integer)) or delay_cycles < 0:
@@ -308,6 +320,16 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
     error = None
     k = 0
 
+    n_dropped = [0]
+
+    def drop(t, y):
+        for t0, t1, chans in windows:
+            if t0 <= t <= t1:
+                keep = {c: v for c, v in y.items() if chans is not None and c not in chans}
+                n_dropped[0] += len(y) - len(keep)
+                y = keep
+        return y
+
     def estimate(t, y, applied):
         if ekf is None:
             return world.model_state()
@@ -334,6 +356,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
             sent = pending.pop(0)
             dense.clear()
             y, applied = world.step(sent)
+            y = drop(world.t, y)
             u_sent.append(np.asarray(sent, float).copy())
             u_app.append(applied.copy())
             for tt, s in dense[:-1]:                  # the cycle's end comes from the world
@@ -377,6 +400,6 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
         u_cmd=arr(u_cmd[:ncyc], 2), u_sent=arr(u_sent, 2), u_applied=arr(u_app, 2),
         t_fine=np.array(t_fine), x_fine=arr(x_fine, 6), position_fine=arr(pos_fine, 2),
         bladder_fine=np.array(bl_fine), plans=plans, step_time_s=times[:max(ncyc, len(times))],
-        controller_stats=stats, world_counts=world.counts(),
+        controller_stats=stats, world_counts={**world.counts(), "dropped": n_dropped[0]},
         ekf_counts={c: dict(v) for c, v in ekf.counts.items()} if ekf is not None else None,
         reference=reference, error=error, completed_cycles=ncyc)

@@ -1,0 +1,237 @@
+"""The closed loop (sim.closed_loop), its baselines, metrics and ``glidermpc simulate``.
+
+Measured (printed with ``pytest -s``) on slocum-shallow, figures from the run that wrote this
+file, are listed in the docstrings of the tests that print them.
+"""
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from sim.closed_loop import calm_scenario, run_closed_loop
+from sim.controllers import OpenLoopReplay, SlocumPD
+from sim.metrics import evaluate
+from sim.planning import actuator_bounds, offline_problem, offline_schedule
+from sim.scenario import load_scenario
+
+CC = 1e-6
+
+
+@pytest.fixture(scope="module")
+def shallow():
+    return load_scenario("slocum-shallow")
+
+
+@pytest.fixture(scope="module")
+def plan(shallow):
+    """The offline optimum of slocum-shallow on 30 intervals (2 s each), and its problem."""
+    problem = offline_problem(shallow, N=30)
+    sched = offline_schedule(shallow, problem=problem)
+    assert sched.status == "converged"
+    return problem, sched
+
+
+class Probe:
+    """Records what the loop hands it; returns a fixed command, changed from one cycle on."""
+
+    name = "probe"
+
+    def __init__(self, base, change_at=None, change=(0.0, 0.0)):
+        self.base, self.change_at, self.change = np.asarray(base, float), change_at, np.asarray(change, float)
+        self.calls = []
+
+    def step(self, t, x_hat):
+        self.calls.append((t, np.array(x_hat)))
+        k = len(self.calls) - 1
+        return self.base + (self.change if self.change_at is not None and k >= self.change_at else 0.0)
+
+
+def test_offline_problem_bounds_are_the_actuator_limits(shallow, plan):
+    problem, sched = plan
+    ratio = shallow.battery.mass / shallow.vehicle.m
+    k = shallow.vehicle.g * shallow.pump.rho_ref
+    assert problem.u_hi[0] == pytest.approx(ratio * 0.15 * 0.0254)
+    assert problem.u_hi[1] == pytest.approx(k * 40 * CC)
+    assert problem.x_hi[5] == pytest.approx(ratio * 0.0254) and problem.x_lo[4] == pytest.approx(-k * 230 * CC)
+    assert problem.x_hi[1] == pytest.approx(math.radians(7.0))
+    assert problem.tf == shallow.run.duration
+    np.testing.assert_allclose(problem.x0, shallow.boundary_states()[0])
+    np.testing.assert_allclose(problem.xf, shallow.boundary_states()[1])
+    # the optimum respects them
+    u = sched.control_at(np.linspace(0, problem.tf, 241))
+    assert np.all(np.abs(u) <= problem.u_hi * (1 + 1e-6) + 1e-12)
+    assert np.all(np.abs(sched.X[:, 1]) <= problem.x_hi[1] + 1e-6)
+    assert actuator_bounds(shallow)["pump_rate_max"] == pytest.approx(problem.u_hi[1])
+
+
+def test_delay_is_honest(shallow):
+    """The command computed at t_k acts from t_k on: the truth at t_k does not depend on it."""
+    sc = calm_scenario(shallow)
+    dt = sc.run.cycle
+    j = 5
+    runs = {}
+    for delay in (0, 1):
+        for changed in (False, True):
+            p = Probe((0.0, 0.0), change_at=j if changed else None, change=(0.0, -0.05))
+            r = run_closed_loop(sc, p, seed=0, estimator="perfect", delay_cycles=delay)
+            runs[delay, changed] = (r, p)
+    r0, p0 = runs[0, False]
+    assert [c[0] for c in p0.calls] == pytest.approx([k * dt for k in range(15)])
+    for k, (t, xh) in enumerate(p0.calls):           # the controller sees the state at t_k, not later
+        np.testing.assert_allclose(xh, r0.x_true[k], atol=1e-12)
+    for delay in (0, 1):
+        a, b = runs[delay, False][0], runs[delay, True][0]
+        first = j + delay                             # first cycle flown with the changed command
+        np.testing.assert_array_equal(a.x_true[:first + 1], b.x_true[:first + 1])
+        assert abs(b.x_true[first + 1, 4] - a.x_true[first + 1, 4]) == pytest.approx(0.05 * dt, rel=1e-9)
+        assert b.u_applied[first][1] != a.u_applied[first][1]
+        np.testing.assert_array_equal(b.u_sent[:first], a.u_sent[:first])
+
+
+def test_estimate_uses_only_past_samples(shallow):
+    """With the EKF, the estimate handed over at t_k is the same whatever is commanded at t_k."""
+    runs = []
+    for changed in (False, True):
+        p = Probe((0.0, 0.0), change_at=6 if changed else None, change=(1e-4, -0.05))
+        runs.append(run_closed_loop(shallow, p, seed=4))
+    a, b = runs
+    np.testing.assert_array_equal(a.x_hat[:7], b.x_hat[:7])
+    assert not np.allclose(a.x_hat[7], b.x_hat[7])
+    assert a.ekf_counts["depth"]["used"] >= 14
+
+
+def test_open_loop_replay_flies_the_offline_optimum_when_calm(shallow, plan):
+    """Calm water, exact sensors, true state: the replayed cycle means keep the optimum's path.
+
+    Measured: largest deviation over the 15 cycles V 1.4 mm/s, alpha 0.15 deg, theta 0.22 deg.
+    """
+    _, sched = plan
+    r = run_closed_loop(shallow, OpenLoopReplay(sched, shallow.run.cycle), seed=0, calm=True, estimator="perfect")
+    dev = np.abs(np.asarray(sched.state_at(r.t)) - r.x_true).max(axis=0)
+    print(f"\nopen-loop replay vs optimum (calm): V {dev[0] * 1e3:.2f} mm/s, alpha {math.degrees(dev[1]):.3f} deg, "
+          f"theta {math.degrees(dev[2]):.3f} deg, W {dev[4]:.2e} N")
+    assert dev[0] < 0.005 and dev[1] < math.radians(0.5) and dev[2] < math.radians(0.5)
+    assert dev[4] < 1e-9 and dev[5] < 1e-9           # a cycle mean moves the actuators exactly
+    m = evaluate(r)
+    assert m["success"] and m["climb_reached"] and not m["reasons"]
+
+
+def test_baselines_run_and_report_metrics(shallow, plan):
+    """Both baselines fly slocum-shallow with the EKF; the metrics add up independently."""
+    _, sched = plan
+    g, rho = shallow.vehicle.g, shallow.pump.rho_ref
+    x0, xf = shallow.boundary_states()
+    for ctrl in (SlocumPD(shallow), OpenLoopReplay(sched, shallow.run.cycle)):
+        r = run_closed_loop(shallow, ctrl, seed=2)
+        m = r.metrics()
+        assert r.error is None and r.completed_cycles == 15
+        json.dumps(m, allow_nan=True)
+        for key in ("success", "max_abs_alpha_deg", "depth_overshoot_m", "pump_volume_cc", "pump_energy_j",
+                    "fallbacks", "terminal_error", "estimation_rmse", "clipping"):
+            assert key in m
+        assert set(m["terminal_error"]) == {"V_mps", "theta_deg", "alpha_deg", "W_N"}
+        # pump volume: the applied rates over the cycles
+        vol = np.sum(np.abs(r.u_applied[:, 1]) / (g * rho)) * shallow.run.cycle
+        assert m["pump_volume_cc"] == pytest.approx(vol * 1e6, rel=1e-9)
+        # pump energy between the shallowest and deepest absolute pressure times the volume pushed out
+        out = np.sum(np.maximum(-r.u_applied[:, 1], 0.0) / (g * rho)) * shallow.run.cycle
+        z = r.position_fine[:, 1]
+        p = 101325.0 + shallow.ocean.rho_surface * g * np.array([z.min(), z.max()])
+        assert p[0] * out * (1 - 1e-9) <= m["pump_energy_j"] <= p[1] * out * (1 + 1e-9)
+        assert m["max_abs_alpha_deg"] >= math.degrees(abs(x0[1])) - 1e-9
+        assert m["depth_overshoot_m"] == pytest.approx(max(0.0, z.max() - shallow.run.z0))
+        te = r.x_true[-1] - xf                       # t = tf is the last cycle instant
+        assert m["terminal_error"]["W_N"] == pytest.approx(te[4], abs=1e-12)
+        rmse = m["estimation_rmse"]
+        assert rmse["theta_deg"] < 1.0 and rmse["z_m"] < 0.05
+        print(f"\n{ctrl.name} seed 2: success {m['success']}, peak |alpha| {m['max_abs_alpha_deg']:.2f} deg, "
+              f"terminal {m['terminal_error']}, pump {m['pump_volume_cc']:.0f} cc {m['pump_energy_j']:.0f} J")
+        if ctrl.name == "slocum-pd":
+            # the report's fixed pump rate moves exactly the dive-to-climb volume
+            assert m["pump_volume_cc"] == pytest.approx(abs(xf[4] - x0[4]) / (g * rho) * 1e6, rel=1e-6)
+            assert ctrl.stats["corrections"] > 0 and ctrl.stats["deadband_holds"] > 0
+
+
+def test_sensor_dropouts_mid_manoeuvre_do_not_crash_the_loop(shallow, plan):
+    """All samples lost from 16 s to 36 s, and random NaN / missing / stuck readings throughout."""
+    _, sched = plan
+    s = shallow.sensors
+    faulty = {n: dataclasses.replace(getattr(s, n), p_missing=0.15, p_nan=0.1, p_stuck=0.05, stuck_duration=12.0)
+              for n in ("depth", "pitch", "bladder_volume", "battery_position")}
+    sc = dataclasses.replace(shallow, sensors=dataclasses.replace(s, **faulty))
+    for ctrl in (SlocumPD(sc), OpenLoopReplay(sched, sc.run.cycle)):
+        r = run_closed_loop(sc, ctrl, seed=5, dropouts=[(16.0, 36.0)])
+        m = r.metrics()
+        assert r.error is None and r.completed_cycles == 15
+        assert np.all(np.isfinite(r.x_hat)) and np.all(np.isfinite(r.u_cmd))
+        assert r.world_counts["dropped"] >= 4 * 5
+        assert sum(c["nan"] for c in r.ekf_counts.values()) > 0
+        assert all(math.isfinite(v) for v in m["terminal_error"].values())
+    with pytest.raises(ValueError, match="dropouts"):
+        run_closed_loop(sc, SlocumPD(sc), dropouts=[(1.0,)])
+
+
+def test_pump_too_slow_for_tf_never_reports_success(shallow, plan):
+    """A 2 cc/s pump cannot move the 340 cc from dive to climb glide in 60 s (it needs 5.7 cc/s)."""
+    _, sched = plan
+    sc = dataclasses.replace(shallow, pump=dataclasses.replace(shallow.pump, rate_max=2 * CC))
+    for ctrl in (SlocumPD(sc), OpenLoopReplay(sched, sc.run.cycle)):
+        m = run_closed_loop(sc, ctrl, seed=3).metrics()
+        assert not m["success"] and not m["climb_reached"]
+        assert any("climb not reached" in r and "W" in r for r in m["reasons"])
+        assert any("pump rate limit" in d for d in m["diagnosis"])
+        assert m["clipping"]["pump"]["rate_clipped"] > 0
+        assert abs(m["terminal_error"]["W_N"]) > sc.success.W_tol
+
+
+def test_calm_scenario_switches_off_what_it_says(shallow):
+    sc = calm_scenario(shallow)
+    assert sc.ocean.iw_rms == 0 and sc.ocean.pycnocline_drho == 0 and sc.ocean.turbulence_rms == 0
+    assert sc.plant.compressibility == 0 and sc.sensors.depth.noise == 0 and sc.sensors.pitch.resolution == 0
+    assert sc.ocean.rho_surface == sc.pump.rho_ref
+    noisy = calm_scenario(shallow, noise=True)
+    assert noisy.sensors == shallow.sensors and noisy.ocean.iw_rms == 0
+    r = run_closed_loop(shallow, Probe((0.0, 0.0)), seed=0, calm=True, estimator="perfect")
+    x0 = shallow.boundary_states()[0]
+    np.testing.assert_allclose(r.x_true[-1], x0, atol=1e-9)      # a steady glide stays steady
+
+
+def test_bad_arguments_are_named(shallow):
+    with pytest.raises(ValueError, match="estimator"):
+        run_closed_loop(shallow, SlocumPD(shallow), estimator="magic")
+    with pytest.raises(ValueError, match="delay_cycles"):
+        run_closed_loop(shallow, SlocumPD(shallow), delay_cycles=-1)
+    with pytest.raises(TypeError, match="step"):
+        run_closed_loop(shallow, object())
+    with pytest.raises(ValueError, match="kp"):
+        SlocumPD(shallow, kp=-1.0)
+
+
+def test_a_controller_returning_nan_ends_the_run_without_success(shallow):
+    r = run_closed_loop(shallow, Probe((math.nan, 0.0)), seed=0)
+    m = r.metrics()
+    assert r.error is not None and "controller returned" in r.error
+    assert not m["success"] and any("stopped early" in x for x in m["reasons"])
+
+
+def test_simulate_cli_writes_json_and_plot(tmp_path, capsys):
+    from glidermpc.cli import main
+
+    j, png = tmp_path / "m.json", tmp_path / "f.png"
+    code = main(["simulate", "--controller", "slocum-pd", "--seed", "2", "--json", str(j), "--plot", str(png)])
+    out = capsys.readouterr()
+    data = json.loads(j.read_text())
+    assert code == (0 if data["success"] else 1)
+    assert "peak |alpha|" in out.out
+    for key in ("success", "max_abs_alpha_deg", "depth_overshoot_m", "pump_volume_cc", "pump_energy_j", "fallbacks"):
+        assert key in data
+    assert set(data["terminal_error"]) == {"V_mps", "theta_deg", "alpha_deg", "W_N"}
+    assert {"V_mps", "alpha_deg", "theta_deg", "W_N", "z_m", "w_cmps"} <= set(data["estimation_rmse"])
+    assert "mpc_step_time_s" in data
+    assert len(data["series"]["t_s"]) == 16
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if not data["success"]:
+        assert "glidermpc simulate:" in out.err
+    assert main(["simulate", "--scenario", "no-such", "--controller", "slocum-pd"]) == 2

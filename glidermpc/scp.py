@@ -63,8 +63,9 @@ class SCPSettings:
         When a step's ratio is poor, solve the same QP once more with the step's second-order
         defect error on the right-hand side, and keep the better of the two steps.
     second_order : bool
-        Add the curvature of the dynamics, weighted by the last QP's duals and made convex, to
-        the subproblem (an SQP-like step; much faster convergence on long horizons).
+        Add the curvature of the dynamics, weighted by the last QP's duals, to the subproblem,
+        convexified by a Gauss-Newton term sigma J'J that vanishes on the linearised defects
+        (an SQP step; superlinear convergence where the plain SCP step converges linearly).
     verbose : bool
         Print the iteration table while solving.
     """
@@ -271,6 +272,8 @@ class SCPSolver:
         self.history: list[IterationRecord] = []
         self.counters = SCPCounters()
         self.duals = None
+        self._last_virtual = np.inf
+        self._defect_at_raise = None
         self._warm = None
         self._consecutive_failures = 0
         self._t_start = time.perf_counter()
@@ -317,7 +320,9 @@ class SCPSolver:
         c, jac = disc.constraints(X, U, jacobian=True)
         t1 = time.perf_counter()
         curvature = None
-        if self.settings.second_order and self.duals is not None:
+        if self.settings.second_order and self.duals is not None and self._last_virtual <= s.tol_defect:
+            # only while the linearised defects can be met: with a virtual control in play the
+            # Gauss-Newton term that convexifies the curvature would also weigh the violation
             curvature = disc.lagrangian_hessian(X, U, self.duals)
         data = self.qp.data(self.z, c, jac, self.radius, curvature)
         t2 = time.perf_counter()
@@ -348,7 +353,7 @@ class SCPSolver:
         if s.second_order_correction and rho < s.rho_grow and c_new is not None:
             # re-solve with the defects' second-order error moved to the right-hand side
             error = c_new - (c + self.qp.jacobian_times(jac, z_new - self.z))
-            data.l[:self.qp.n_c] = data.u[:self.qp.n_c] = -(c + error) / self.qp.c_scale
+            data = self.qp.with_defects(data, c + error)
             sol2 = self.backend.solve(data, (sol.x, sol.y))
             cnt.qp_s += sol2.time_s
             cnt.qp_iterations += sol2.iterations
@@ -364,6 +369,7 @@ class SCPSolver:
             self.merit = self._merit(self.z, self.c)
             self._warm = (sol.x, sol.y)
             self.duals = sol.y[:self.qp.n_c] / self.qp.c_scale
+            self._last_virtual = float(np.abs(nu).max()) if nu.size else 0.0
             cnt.accepted += 1
         else:
             cnt.rejected += 1
@@ -412,7 +418,11 @@ class SCPSolver:
                              f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
                 return
             y = np.abs(sol.y[:self.qp.n_c]) if sol.y is not None else np.zeros(1)
-            if self.penalty < s.penalty_max and y.max() >= 0.5 * self.penalty:
+            # a raised penalty that no longer shrinks the violation means the defects cannot be
+            # met: stop there instead of climbing to penalty_max
+            shrinking = self._defect_at_raise is None or self.defect_norm < 0.9 * self._defect_at_raise
+            if self.penalty < s.penalty_max and y.max() >= 0.5 * self.penalty and shrinking:
+                self._defect_at_raise = self.defect_norm
                 self._set_penalty(min(10.0 * self.penalty, s.penalty_max))
             else:
                 worst = self.worst_violation()

@@ -13,6 +13,13 @@ The trust region of radius r enters through its multiplier, as the proximal term
 QP, it is strongly convex in d, and the step shrinks smoothly in every direction instead of
 jumping to the corners of a box.
 
+With second-order information, Ps also holds the dynamics' Lagrangian curvature H (weighted by
+the last duals) plus sigma Js'Js, and qs the term sigma Js'(c / E). On the linearised defects
+(Js d = -c / E) the added term is zero, so the step is the SQP step; elsewhere it lifts H to a
+positive definite matrix (Finsler's lemma), which keeps the QP convex without clipping the
+curvature that Newton's method needs. sigma grows tenfold until a banded Cholesky
+factorisation succeeds.
+
 The matrix A = [[Js, -I, I], [I]] keeps one sparsity pattern for every iteration: only the
 values of Js and the vectors change, so OSQP is set up once and then updated.
 """
@@ -23,10 +30,54 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["QPData", "TrustRegionQP", "CONTROL_TRUST_WEIGHT"]
+__all__ = ["QPData", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT", "GAUSS_NEWTON_WEIGHT_MAX"]
 
 #: Weight of the controls in the trust-region metric, relative to the states'.
 CONTROL_TRUST_WEIGHT = 1e-2
+#: First weight sigma of the Gauss-Newton term sigma J'J that makes the curvature convex
+#: (normalised cost per squared scaled defect); raised tenfold until the Hessian is definite.
+GAUSS_NEWTON_WEIGHT = 10.0
+#: Largest sigma tried before the dynamics' curvature is dropped for an iteration.
+GAUSS_NEWTON_WEIGHT_MAX = 1e6
+
+
+class _BandedCheck:
+    """Positive-definiteness test of the step block of P by a banded Cholesky factorisation.
+
+    The variables are reordered once by reverse Cuthill-McKee, which brings a trajectory's
+    pattern (couplings only between neighbouring nodes) to a narrow band: the test then costs
+    O(n b^2) instead of a dense O(n^3).
+    """
+
+    def __init__(self, P, n):
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        block = P[:n, :n]
+        sym = (abs(block) + abs(block).T).tocsr()
+        order = reverse_cuthill_mckee(sym, symmetric_mode=True)
+        where = np.empty(n, dtype=np.int64)
+        where[order] = np.arange(n)
+        Pc = P.tocoo()
+        inside = (Pc.row < n) & (Pc.col < n)
+        i, j = where[Pc.row[inside]], where[Pc.col[inside]]
+        lo, hi = np.minimum(i, j), np.maximum(i, j)
+        self.bandwidth = int((hi - lo).max()) if lo.size else 0
+        self.n = n
+        # P.data is in CSC order, which is the order of tocoo(): the same positions
+        self._positions = np.flatnonzero(inside)
+        self._band_index = (self.bandwidth + lo - hi) * n + hi
+
+    def positive_definite(self, data) -> bool:
+        """Whether the step block of the matrix with values ``data`` (P's pattern) is definite."""
+        from scipy.linalg import LinAlgError, cholesky_banded
+
+        ab = np.zeros((self.bandwidth + 1) * self.n)
+        np.add.at(ab, self._band_index, data[self._positions])
+        try:
+            cholesky_banded(ab.reshape(self.bandwidth + 1, self.n), lower=False, check_finite=False)
+        except LinAlgError:
+            return False
+        return True
 
 
 @dataclass
@@ -86,34 +137,33 @@ class TrustRegionQP:
         # penalty mean the same whatever the weights R and Q are
         self.cost_scale = float(curvature.max()) if curvature.size and curvature.max() > 0 else 1.0
         Ps = Ps / self.cost_scale
-        # the pattern holds the whole diagonal of d, even where the cost has no curvature
+        # the pattern holds the whole diagonal of d, the dynamics' curvature blocks and the
+        # Gauss-Newton term J'J of the defects (pairs of Jacobian entries on one row)
+        self.z_lo, self.z_hi, self.z_fixed = self._variable_bounds(prob, disc)
         Ps_coo = Ps.tocoo()
         diag = np.arange(nz)
         hr, hc = disc.hess_rows, disc.hess_cols
-        upper = hr <= hc
-        tagged_P = sp.coo_matrix((np.ones(Ps_coo.nnz + nz + int(upper.sum())),
-                                  (np.concatenate([Ps_coo.row, diag, hr[upper]]),
-                                   np.concatenate([Ps_coo.col, diag, hc[upper]]))),
-                                 shape=(self.n_var, self.n_var)).tocsc()
-        self.P = tagged_P
+        free = ~self.z_fixed
+        self._hess_keep = (hr <= hc) & free[hr] & free[hc]
+        self._pair_a, self._pair_b = self._row_pairs(disc.jac_rows, disc.jac_cols)
+        keep = free[disc.jac_cols[self._pair_a]] & free[disc.jac_cols[self._pair_b]]
+        self._pair_a, self._pair_b = self._pair_a[keep], self._pair_b[keep]
+        jr_pair, jc_pair = disc.jac_cols[self._pair_a], disc.jac_cols[self._pair_b]
+        rows = np.concatenate([Ps_coo.row, diag, hr[self._hess_keep], jr_pair])
+        cols = np.concatenate([Ps_coo.col, diag, hc[self._hess_keep], jc_pair])
+        self.P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(self.n_var, self.n_var)).tocsc()
+        self.P.sort_indices()
         self._P_base = np.zeros(self.P.nnz)
-        self._P_base[self._P_positions(Ps_coo.row, Ps_coo.col)] = Ps_coo.data
-        self._P_diag = self._P_positions(np.arange(nz), np.arange(nz))
-        self._hess_upper = upper
-        self._hess_pos = self._P_positions(hr[upper], hc[upper])
-        n_blk = disc.n_x + disc.n_u
-        self._hess_shape = (hr.size // (n_blk * n_blk), n_blk, n_blk)
-        self._hess_scale = (self.z_scale[hr] * self.z_scale[hc]).reshape(self._hess_shape)
-        # Gershgorin split of the cost: Ps - diag(g) stays positive semidefinite, so diag(g)
-        # may be lent to the curvature blocks, which then keep the dynamics' negative curvature
-        # wherever the cost's own curvature covers it
-        Psym = (Ps + Ps.T - sp.diags(Ps.diagonal())).tocsr()
-        off = np.asarray(abs(Psym).sum(axis=1)).ravel() - np.abs(Psym.diagonal())
-        g = np.maximum(Psym.diagonal() - off, 0.0)
-        block_vars = hr.reshape(self._hess_shape)[:, :, 0]
-        self._lent = np.zeros(self._hess_shape)
-        idx = np.arange(n_blk)
-        self._lent[:, idx, idx] = g[block_vars]
+        np.add.at(self._P_base, self._P_positions(Ps_coo.row, Ps_coo.col), Ps_coo.data)
+        self._P_diag = self._P_positions(diag, diag)
+        self._hess_pos = self._P_positions(hr[self._hess_keep], hc[self._hess_keep])
+        self._hess_scale = (self.z_scale[hr] * self.z_scale[hc])[self._hess_keep]
+        self._pair_pos = self._P_positions(jr_pair, jc_pair)
+        self._free_cols = free[disc.jac_cols]
+        self._band = _BandedCheck(self.P, nz)
+        self.sigma = GAUSS_NEWTON_WEIGHT
+        self._q_base = None
+        self._Js = None
         # the trust region is measured on the states, where the dynamics' nonlinearity shows;
         # controls act through the linearised dynamics and carry their own cost curvature
         self.trust_weights = np.ones(nz)
@@ -131,17 +181,28 @@ class TrustRegionQP:
                                        np.ones(self.n_var)])
         self.A = tagged
         self.A.data = self._values[self._perm]
-        self.z_lo, self.z_hi, self.z_fixed = self._variable_bounds(prob, disc)
         self.q_nu = np.full(2 * nc, self.penalty)
 
     def _P_positions(self, rows, cols):
-        """Positions in ``self.P.data`` of the entries (rows, cols)."""
+        """Positions in ``self.P.data`` of the entries (rows, cols) of its pattern."""
         P = self.P
-        out = np.empty(len(rows), dtype=np.int64)
-        for n, (r, c) in enumerate(zip(rows, cols)):
-            start, stop = P.indptr[c], P.indptr[c + 1]
-            out[n] = start + np.searchsorted(P.indices[start:stop], r)
-        return out
+        n = P.shape[0]
+        col_of = np.repeat(np.arange(n), np.diff(P.indptr))
+        keys = col_of.astype(np.int64) * n + P.indices
+        return np.searchsorted(keys, np.asarray(cols, np.int64) * n + np.asarray(rows, np.int64))
+
+    @staticmethod
+    def _row_pairs(rows, cols):
+        """Index pairs (a, b) of Jacobian entries on the same row with cols[a] <= cols[b]."""
+        order = np.argsort(rows, kind="stable")
+        counts = np.bincount(rows)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        per_entry = counts[rows[order]]
+        a = np.repeat(order, per_entry)
+        offset = np.arange(a.size) - np.repeat(np.cumsum(per_entry) - per_entry, per_entry)
+        b = order[starts[rows[a]] + offset]
+        keep = cols[a] <= cols[b]
+        return a[keep], b[keep]
 
     @staticmethod
     def _variable_bounds(prob, disc):
@@ -184,26 +245,75 @@ class TrustRegionQP:
             Trust-region radius on the scaled step; sets the proximal weight 1 / radius^2.
         curvature : ndarray, optional
             The dynamics' Lagrangian curvature on the discretisation's Hessian pattern, in
-            units of the normalised cost; it is made positive semidefinite block by block.
+            units of the normalised cost. It is kept whole on the null space of the linearised
+            defects and convexified by sigma J'J elsewhere (see :attr:`sigma`).
         """
         nc = self.n_c
-        self.P.data[:] = self._P_base
-        if curvature is not None:
-            H = curvature.reshape(self._hess_shape) * self._hess_scale + self._lent
-            w, V = np.linalg.eigh(H)
-            H = (V * np.maximum(w, 0.0)[:, None, :]) @ np.transpose(V, (0, 2, 1)) - self._lent
-            np.add.at(self.P.data, self._hess_pos, H.ravel()[self._hess_upper])
-        self.P.data[self._P_diag] += self.trust_weights / radius ** 2
-        self._values[:jac_values.size] = jac_values * self._jac_factor
+        P = self.P.data
+        P[:] = self._P_base
+        trust = self.trust_weights / radius ** 2
+        P[self._P_diag] += trust
+        Js = jac_values * self._jac_factor
+        self._values[:jac_values.size] = Js
         self.A.data = self._values[self._perm]
-        q = np.concatenate([self.z_scale * self.cost.gradient(z) / self.cost_scale, self.q_nu])
+        self._Js = Js
+        self._q_base = self.z_scale * self.cost.gradient(z) / self.cost_scale
+        if curvature is None:
+            self.sigma = 0.0
+        else:
+            np.add.at(P, self._hess_pos, curvature[self._hess_keep] * self._hess_scale)
+            self.sigma = self._convexify(P, Js, trust)
+        rhs = -c / self.c_scale
         s = self.z_scale
         lo_d = (self.z_lo - z) / s
         hi_d = np.maximum((self.z_hi - z) / s, lo_d)
-        rhs = -c / self.c_scale
         l = np.concatenate([rhs, lo_d, np.zeros(2 * nc)])
         u = np.concatenate([rhs, hi_d, np.full(2 * nc, np.inf)])
-        return QPData(self.P, q, self.A, l, u, nc)
+        return QPData(self.P, self._linear_term(rhs), self.A, l, u, nc)
+
+    def _convexify(self, P, Js, trust) -> float:
+        """Add sigma J'J (zero on the linearised defects) until the step's Hessian is positive definite.
+
+        On the null space of the defects' Jacobian the Lagrangian's curvature is kept exactly,
+        as Newton's method wants it; the Gauss-Newton term sigma J'J lifts the other directions
+        (Finsler's lemma). If even the largest sigma does not do it, the curvature is dropped
+        for this iteration. Returns the sigma used (0 when dropped).
+        """
+        jtj = Js[self._pair_a] * Js[self._pair_b]
+        base = P.copy()
+        sigma = max(GAUSS_NEWTON_WEIGHT, self.sigma / 10.0)
+        while sigma <= GAUSS_NEWTON_WEIGHT_MAX:
+            P[:] = base
+            np.add.at(P, self._pair_pos, sigma * jtj)
+            if self._band.positive_definite(P):
+                return sigma
+            sigma *= 10.0
+        P[:] = self._P_base
+        P[self._P_diag] += trust
+        return 0.0
+
+    def _linear_term(self, rhs):
+        """q for the defect right-hand side ``rhs`` (-c / E); sigma J'J's linear part follows it."""
+        q = self._q_base
+        if self.sigma > 0:
+            q = q - self.sigma * np.bincount(self.disc.jac_cols, weights=self._Js * rhs[self.disc.jac_rows]
+                                             * self._free_cols, minlength=self.n_z)
+        return np.concatenate([q, self.q_nu])
+
+    def with_defects(self, data: QPData, c) -> QPData:
+        """The same QP with the defects ``c`` on the right-hand side (a second-order correction).
+
+        Parameters
+        ----------
+        data : QPData
+            The QP of this iteration (changed in place).
+        c : ndarray
+            The defects the linearised constraints should cancel.
+        """
+        rhs = -c / self.c_scale
+        data.l[:self.n_c] = data.u[:self.n_c] = rhs
+        data.q = self._linear_term(rhs)
+        return data
 
     def step(self, x):
         """Split a QP solution into the physical step in ``z`` and the scaled virtual control."""

@@ -125,6 +125,9 @@ class ClosedLoopResult:
         True bladder volume [m^3] at the instants.
     w_true : ndarray
         True vertical water velocity [m/s, up] at the instants.
+    x_cycle_end : ndarray
+        True model state at the end of each cycle's flight, before the turbulence kick the
+        world applies at that instant, ``(K, 6)`` (the left limit at ``t[k + 1]``).
     x_hat : ndarray
         The estimate handed to the controller at each instant (model order, W slot = W + b_W),
         ``(K + 1, 6)``; the last row is the estimate after the final samples.
@@ -169,6 +172,7 @@ class ClosedLoopResult:
     position: np.ndarray
     bladder: np.ndarray
     w_true: np.ndarray
+    x_cycle_end: np.ndarray
     x_hat: np.ndarray
     x_hat_aug: np.ndarray | None
     P_diag: np.ndarray | None
@@ -311,6 +315,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
         return float(world.ocean.w(world.state[7], world.t, world.state[6]))
 
     ww = [water_w()]
+    x_end = []
     t_fine, x_fine, pos_fine, bl_fine = [0.0], [xs[0]], [pos[0]], [bl[0]]
     x_hat, x_aug, P_diag = [], [], []
     u_cmd, u_sent, u_app = [], [], []
@@ -359,6 +364,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
             y = drop(world.t, y)
             u_sent.append(np.asarray(sent, float).copy())
             u_app.append(applied.copy())
+            x_end.append(world.plant.model_state(dense[-1][1]))
             for tt, s in dense[:-1]:                  # the cycle's end comes from the world
                 t_fine.append(tt - t_lead)
                 x_fine.append(world.plant.model_state(s))
@@ -394,7 +400,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
     return ClosedLoopResult(
         scenario=sc, controller=_controller_name(controller), seed=seed, estimator=estimator,
         delay_cycles=int(delay_cycles), duration=float(tf), t=np.array(t_list), x_true=arr(xs, 6),
-        position=arr(pos, 2), bladder=np.array(bl), w_true=np.array(ww), x_hat=arr(x_hat[:ncyc + 1], 6),
+        position=arr(pos, 2), bladder=np.array(bl), w_true=np.array(ww), x_cycle_end=arr(x_end, 6), x_hat=arr(x_hat[:ncyc + 1], 6),
         x_hat_aug=arr(x_aug[:ncyc + 1], 9) if ekf is not None else None,
         P_diag=arr(P_diag[:ncyc + 1], 9) if ekf is not None else None,
         u_cmd=arr(u_cmd[:ncyc], 2), u_sent=arr(u_sent, 2), u_applied=arr(u_app, 2),

@@ -5,7 +5,11 @@ What is measured (:func:`evaluate`), from the dense truth record unless said oth
 * peak |alpha| and the time spent beyond the stall margin ``success.alpha_margin`` (linear
   interpolation between dense samples);
 * terminal error of the true state at ``t = duration`` against the steady climb glide
-  (V, theta, alpha and the true net weight W in the local water);
+  (V, theta, alpha and the true net weight W in the local water). The state is the left
+  limit at tf: the end of the last cycle's flight, before the turbulence kick the world
+  applies at that instant (a kick at tf belongs to the next cycle, and no controller can
+  answer it; with 3 mm/s turbulence it moves alpha by about 0.5 deg rms). The state after
+  that kick is reported as ``terminal_error_after_kick``;
 * depth overshoot: the deepest point below the start depth ``run.z0`` (a glider that nosed
   down on purpose shows it too);
 * pump volume moved (both directions) and pump energy. The energy is pressure times volume
@@ -89,10 +93,18 @@ def evaluate(result) -> dict:
     alpha = xq[:, 1]
     peak_alpha = float(np.max(np.abs(alpha))) if len(alpha) else math.nan
     beyond = _time_beyond(tq, alpha, ok_cfg.alpha_margin) if len(tq) > 1 else 0.0
-    x_end = _at(tq, xq, tf)
-    err = x_end - xf
-    terminal = {"V_mps": float(err[0]), "theta_deg": math.degrees(err[2]), "alpha_deg": math.degrees(err[1]),
-                "W_N": float(err[4])}
+    x_after = _at(tq, xq, tf)
+    x_end = x_after
+    k_end = int(np.argmin(np.abs(result.t[1:] - tf))) if len(result.t) > 1 else -1
+    if k_end >= 0 and k_end < len(result.x_cycle_end) and abs(result.t[1 + k_end] - tf) < 1e-9:
+        x_end = result.x_cycle_end[k_end]
+
+    def _terr(x):
+        e = x - xf
+        return {"V_mps": float(e[0]), "theta_deg": math.degrees(e[2]), "alpha_deg": math.degrees(e[1]),
+                "W_N": float(e[4])}
+
+    terminal = _terr(x_end)
     tol = {"V_mps": ok_cfg.V_tol, "theta_deg": math.degrees(ok_cfg.theta_tol),
            "alpha_deg": math.degrees(ok_cfg.alpha_tol), "W_N": ok_cfg.W_tol}
     z = result.position_fine[:, 1]
@@ -163,7 +175,7 @@ def evaluate(result) -> dict:
         "reasons": reasons, "diagnosis": diagnosis,
         "max_abs_alpha_deg": math.degrees(peak_alpha), "alpha_margin_deg": math.degrees(ok_cfg.alpha_margin),
         "time_beyond_margin_s": beyond,
-        "terminal_error": terminal, "terminal_tolerance": tol,
+        "terminal_error": terminal, "terminal_tolerance": tol, "terminal_error_after_kick": _terr(x_after),
         "depth_overshoot_m": overshoot, "max_depth_m": float(np.max(z)) if len(z) else math.nan,
         "pump_volume_cc": pump_volume * 1e6, "pump_energy_j": pump_energy,
         "pump_energy_definition": "sum over outward strokes of (p_atm + rho_surface g z) dVb",

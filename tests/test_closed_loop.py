@@ -142,7 +142,7 @@ def test_baselines_run_and_report_metrics(shallow, plan):
         assert p[0] * out * (1 - 1e-9) <= m["pump_energy_j"] <= p[1] * out * (1 + 1e-9)
         assert m["max_abs_alpha_deg"] >= math.degrees(abs(x0[1])) - 1e-9
         assert m["depth_overshoot_m"] == pytest.approx(max(0.0, z.max() - shallow.run.z0))
-        te = r.x_true[-1] - xf                       # t = tf is the last cycle instant
+        te = r.x_cycle_end[-1] - xf                  # t = tf is the last cycle instant (before its kick)
         assert m["terminal_error"]["W_N"] == pytest.approx(te[4], abs=1e-12)
         rmse = m["estimation_rmse"]
         assert rmse["theta_deg"] < 1.0 and rmse["z_m"] < 0.05

@@ -1,0 +1,42 @@
+"""The three controllers over 50 seeds in slocum-shallow: success rates, peak alpha, terminal errors.
+
+    python examples/controller_comparison.py [OUTDIR] [N_SEEDS]
+
+Every seed is its own ocean (internal waves, turbulence) and sensor noise, the same for all
+three controllers (a paired comparison): the MPC on the EKF, the offline optimum replayed open
+loop, and today's practice (fixed pump rate, pitch PD with deadband). Prints progress, the
+summary table and writes the figure and the summary as JSON.
+"""
+import json
+import pathlib
+import sys
+
+from sim.campaign import format_summary, run_campaign
+from sim.controllers import CONTROLLERS
+from sim.figures import plot_comparison
+from sim.scenario import load_scenario
+
+
+def main(outdir="figures", n_seeds=50):
+    out = pathlib.Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = load_scenario("slocum-shallow")
+    names = list(CONTROLLERS)
+    try:
+        import glidermpc.mpc  # noqa: F401
+    except ImportError:
+        print("glidermpc.mpc is not available: comparing the two baselines only")
+        names.remove("mpc")
+    camp = run_campaign(sc, controllers=names, seeds=range(int(n_seeds)), progress=True)
+    print(format_summary(camp))
+    fig = out / "controller_comparison.png"
+    plot_comparison(fig, camp["summary"], camp["per_run"],
+                    title=f"slocum-shallow, {n_seeds} seeds: " + ", ".join(
+                        f"{n} {100 * camp['summary'][n]['success_rate']:.0f}% success" for n in names))
+    (out / "controller_comparison.json").write_text(json.dumps(
+        {"summary": camp["summary"], "seeds": camp["seeds"]}, indent=1, default=float))
+    print(f"wrote {fig}")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])

@@ -20,6 +20,7 @@ class QuadraticCost:
     """
 
     def __init__(self, disc):
+        self.disc = disc
         prob = disc.problem
         nu = disc.n_u
         free = np.zeros(nu, bool)
@@ -30,9 +31,24 @@ class QuadraticCost:
         self._Pu_fixed = sp.kron(disc.control_mass, sp.diags(self.R_fixed)).tocsc()
         Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
         self.P = sp.block_diag([Px, Pu], format="csc")
-        self.z_nom = disc.pack(prob.x_track, np.broadcast_to(prob.u_nom, (disc.n_unodes, nu)))
+        self.set_reference(prob.x_track, prob.u_track)
         self.n_x_vars = disc.n_nodes * disc.n_x
-        self.disc = disc
+
+    def set_reference(self, x_track, u_track=None) -> None:
+        """Change the tracked states and controls (the weights and the pattern stay).
+
+        Parameters
+        ----------
+        x_track : ndarray
+            States to track at the nodes, ``(n_nodes, n_x)``.
+        u_track : ndarray, optional
+            Controls at the nodes, ``(n_nodes, n_u)``; default the problem's ``u_nom``.
+        """
+        d = self.disc
+        nu = d.n_u
+        U = np.broadcast_to(d.problem.u_nom, (d.n_unodes, nu)) if u_track is None else \
+            np.asarray(u_track, float)[:d.n_unodes]
+        self.z_nom = d.pack(np.asarray(x_track, float), U)
 
     def value(self, z) -> float:
         """The free part of the cost at ``z``."""

@@ -62,6 +62,10 @@ class OptimalControlProblem:
         Control weights, shape ``(n_u,)``, >= 0.
     u_nom : array_like, optional
         Nominal control, shape ``(n_u,)``. Default 0.
+    u_track : array_like, optional
+        Control reference at the nodes, shape ``(N + 1, n_u)``; when given it replaces
+        ``u_nom`` in the cost (receding-horizon tracking of a schedule). Zero-order hold uses
+        its first N rows.
     Q : array_like, optional
         State-tracking weights, shape ``(n_x,)``, >= 0. Default 0 (no tracking).
     x_track : array_like, optional
@@ -87,6 +91,7 @@ class OptimalControlProblem:
     u_nom: np.ndarray | None = None
     Q: np.ndarray | None = None
     x_track: np.ndarray | None = None
+    u_track: np.ndarray | None = None
     u_lo: np.ndarray | None = None
     u_hi: np.ndarray | None = None
     x_lo: np.ndarray | None = None
@@ -142,6 +147,11 @@ class OptimalControlProblem:
         if xt.shape not in ((nx,), (self.N + 1, nx)) or not np.all(np.isfinite(xt)):
             raise ValueError(f"x_track must be finite with shape ({nx},) or ({self.N + 1}, {nx})")
         set_("x_track", np.broadcast_to(xt, (self.N + 1, nx)).copy())
+        if self.u_track is not None:
+            ut = np.asarray(self.u_track, dtype=float)
+            if ut.shape != (self.N + 1, nu) or not np.all(np.isfinite(ut)):
+                raise ValueError(f"u_track must be finite with shape ({self.N + 1}, {nu}), got {ut.shape}")
+            set_("u_track", ut)
         for lo_name, hi_name, n in (("u_lo", "u_hi", nu), ("x_lo", "x_hi", nx)):
             lo = _vector(getattr(self, lo_name), n, lo_name, -np.inf)
             hi = _vector(getattr(self, hi_name), n, hi_name, np.inf)

@@ -283,6 +283,46 @@ class SCPSolver:
         if self.settings.verbose:
             print(format_iteration_header())
 
+    def restart(self, guess, x0=None, x_track=None, u_track=None) -> None:
+        """Start a new solve on the same transcription and QP pattern (receding horizon).
+
+        The backend keeps its set-up factorisation pattern and is only updated. ``problem``
+        keeps its original ``x0`` for reference; the QP takes the new one.
+
+        Parameters
+        ----------
+        guess : tuple of ndarray
+            Initial states and controls on the nodes (for example the last plan, shifted).
+        x0 : array_like, optional
+            New initial state; it may lie outside the state bounds (the bounds then act on
+            the later nodes only).
+        x_track : ndarray, optional
+            New tracked states at the nodes.
+        u_track : ndarray, optional
+            New control reference at the nodes.
+        """
+        if x0 is not None:
+            self.qp.set_initial_state(x0)
+        if x_track is not None or u_track is not None:
+            self.cost.set_reference(self.problem.x_track if x_track is None else x_track, u_track)
+        X, U = (np.asarray(a, dtype=float) for a in guess)
+        self.z = self.qp.project(self.disc.pack(X, U))
+        self.radius = self.settings.radius0
+        self.penalty = self.settings.penalty
+        self.qp.set_penalty(self.penalty)
+        self.status = SCPStatus.RUNNING
+        self.message = "running"
+        self.history = []
+        self.counters = SCPCounters()
+        self.duals = None
+        self._last_virtual = np.inf
+        self._defect_at_raise = None
+        self._warm = None
+        self._consecutive_failures = 0
+        self._t_start = time.perf_counter()
+        self.c = self._defects(self.z)
+        self.merit = self._merit(self.z, self.c)
+
     # -- helpers ------------------------------------------------------------------
     def _defects(self, z):
         X, U = self.disc.unpack(z)

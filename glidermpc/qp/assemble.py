@@ -226,6 +226,20 @@ class TrustRegionQP:
             raise ValueError("the final-state box lies outside the state bounds")
         return lo, hi, lo == hi
 
+    def set_initial_state(self, x0) -> None:
+        """Fix the first node's states at ``x0`` (receding horizon: the pattern stays).
+
+        Parameters
+        ----------
+        x0 : array_like
+            Initial state, shape ``(n_x,)``; it may lie outside the state bounds.
+        """
+        disc = self.disc
+        X = np.zeros((disc.n_nodes, disc.n_x))
+        X[0] = 1.0
+        first = disc.pack(X, np.zeros((disc.n_unodes, disc.n_u))) > 0
+        self.z_lo[first] = self.z_hi[first] = np.asarray(x0, float)
+
     def project(self, z):
         """``z`` moved into the bounds, with fixed entries set exactly."""
         return np.clip(z, self.z_lo, self.z_hi)

@@ -235,3 +235,70 @@ def test_simulate_cli_writes_json_and_plot(tmp_path, capsys):
     if not data["success"]:
         assert "glidermpc simulate:" in out.err
     assert main(["simulate", "--scenario", "no-such", "--controller", "slocum-pd"]) == 2
+
+
+class StubMPC:
+    """A stand-in with the MPC's verb and bookkeeping: replays a schedule, 'fails' on request."""
+
+    name = "stub-mpc"
+
+    def __init__(self, sched, cycle):
+        self.inner = OpenLoopReplay(sched, cycle)
+        self.reference = sched
+        self.stats = {"step_time_s": [], "fallbacks": 0, "iterations": [], "violation": []}
+        self.plan = None
+        self._fail = 0
+
+    def inject_failure(self, n=1):
+        self._fail += n
+
+    def step(self, t, x_hat):
+        u = self.inner.step(t, x_hat)
+        if self._fail:
+            self._fail -= 1
+            self.stats["fallbacks"] += 1
+        self.stats["step_time_s"].append(1e-3 * (1 + len(self.stats["step_time_s"])))
+        self.stats["violation"].append(0.0)
+        tt = np.linspace(t, t + 8.0, 3)
+        self.plan = (tt, np.asarray(self.reference.state_at(np.minimum(tt, 60.0))), np.zeros((3, 2)))
+        return u
+
+
+def test_controller_bookkeeping_reaches_the_metrics(shallow, plan, tmp_path):
+    """Step times, fallbacks and plans of an MPC-like controller are recorded and summarised."""
+    from sim.figures import plot_closed_loop
+
+    _, sched = plan
+    stub = StubMPC(sched, shallow.run.cycle)
+    stub.inject_failure(2)
+    r = run_closed_loop(shallow, stub, seed=1, estimator="perfect")
+    m = r.metrics()
+    assert m["fallbacks"] == 2 and any("fell back" in d for d in m["diagnosis"])
+    st = m["mpc_step_time_s"]
+    assert st["max"] == pytest.approx(15e-3) and st["median"] == pytest.approx(8e-3)
+    assert st["p95"] == pytest.approx(np.percentile(np.arange(1, 16) * 1e-3, 95))
+    assert len(r.plans) == 15 and r.plans[3][0] == pytest.approx(12.0)
+    assert m["controller_step_time_s"]["max"] > 0
+    plot_closed_loop(tmp_path / "stub.png", r, m)
+    assert (tmp_path / "stub.png").stat().st_size > 10_000
+
+
+def test_campaign_summary_is_the_per_seed_metrics(shallow, plan):
+    from sim.campaign import format_summary, run_campaign
+
+    problem, sched = plan
+    seen = []
+    camp = run_campaign(shallow, controllers=("open-loop", "slocum-pd"), seeds=[0, 1], schedule=sched,
+                        problem=problem, progress=lambda *a: seen.append(a[:4]))
+    assert seen == [(1, 4, "open-loop", 0), (2, 4, "slocum-pd", 0), (3, 4, "open-loop", 1), (4, 4, "slocum-pd", 1)]
+    for name, runs in camp["per_run"].items():
+        s = camp["summary"][name]
+        assert s["n"] == 2 and s["success_rate"] == np.mean([r["success"] for r in runs])
+        assert s["max_abs_alpha_deg"]["max"] == max(r["max_abs_alpha_deg"] for r in runs)
+        assert [r["seed"] for r in runs] == [0, 1]
+    # the same seed flies the same world: open-loop seed 0 again gives the same metrics
+    again = run_closed_loop(shallow, OpenLoopReplay(sched, shallow.run.cycle), seed=0).metrics()
+    assert again["terminal_error"] == camp["per_run"]["open-loop"][0]["terminal_error"]
+    assert "open-loop" in format_summary(camp)
+    with pytest.raises(ValueError, match="controllers"):
+        run_campaign(shallow, controllers=("pid",), seeds=[0])

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-__all__ = ["evaluate", "P_ATM", "summary_table", "step_time_summary"]
+__all__ = ["evaluate", "P_ATM", "summary_table", "step_time_summary", "actuator_time_needed"]
 
 #: Atmospheric pressure added to the hydrostatic one for the pump work [Pa].
 P_ATM = 101325.0
@@ -160,6 +160,15 @@ def evaluate(result) -> dict:
                              f"(limit {_limit_text(sc, act)})")
         if c.get("range_clipped", 0):
             diagnosis.append(f"{act} range clipped the command on {c['range_clipped']} of {n} cycles")
+    need = actuator_time_needed(sc)
+    for act, t_need in need.items():
+        if t_need > tf * (1 + 1e-9):
+            diagnosis.insert(0, f"the {act} needs {t_need:.1f} s at its rate limit to move from the dive to the "
+                                f"climb glide, more than tf = {tf:g} s ({_limit_text(sc, act)})")
+    sat = _saturated_cycles(result)
+    for act, n_sat in sat.items():
+        if n_sat and not counts.get(act, {}).get("rate_clipped", 0):
+            diagnosis.append(f"{act} ran at its rate limit on {n_sat} of {n} cycles")
     ref = result.reference
     if ref is not None and getattr(ref, "status", "converged") != "converged":
         diagnosis.append(f"the offline plan did not converge ({ref.status}: {getattr(ref, 'message', '')})")
@@ -191,6 +200,42 @@ def evaluate(result) -> dict:
         "delay_cycles": result.delay_cycles,
         "error": result.error,
     }
+
+
+def actuator_time_needed(scenario) -> dict:
+    """Shortest time each actuator needs, at its rate limit, between the dive and climb glides [s].
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies the glides, the pump and battery limits and the flight computer's conversions.
+
+    Returns
+    -------
+    dict
+        ``{"pump": s, "battery": s}``; inf for an actuator with a zero rate limit that must move.
+    """
+    x0, xf = scenario.boundary_states()
+    p = scenario.vehicle
+    dvb = abs(xf[4] - x0[4]) / (p.g * scenario.pump.rho_ref)
+    dxb = abs(xf[5] - x0[5]) / (scenario.battery.mass / p.m)
+
+    def t(d, r):
+        return d / r if r > 0 else (math.inf if d > 0 else 0.0)
+
+    return {"pump": t(dvb, scenario.pump.rate_max), "battery": t(dxb, scenario.battery.rate_max)}
+
+
+def _saturated_cycles(result) -> dict:
+    """Cycles on which an actuator's applied rate sat at its limit."""
+    sc = result.scenario
+    p = sc.vehicle
+    if len(result.u_applied) == 0:
+        return {"pump": 0, "battery": 0}
+    pump = np.abs(result.u_applied[:, 1]) / (p.g * sc.pump.rho_ref)
+    batt = np.abs(result.u_applied[:, 0]) / (sc.battery.mass / p.m)
+    return {"pump": int(np.sum(pump >= sc.pump.rate_max * (1 - 1e-6))) if sc.pump.rate_max > 0 else 0,
+            "battery": int(np.sum(batt >= sc.battery.rate_max * (1 - 1e-6))) if sc.battery.rate_max > 0 else 0}
 
 
 def _limit_text(sc, act):

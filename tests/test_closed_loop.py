@@ -182,6 +182,7 @@ def test_pump_too_slow_for_tf_never_reports_success(shallow, plan):
         assert not m["success"] and not m["climb_reached"]
         assert any("climb not reached" in r and "W" in r for r in m["reasons"])
         assert any("pump rate limit" in d for d in m["diagnosis"])
+        assert any("the pump needs 170.0 s at its rate limit" in d for d in m["diagnosis"])
         assert m["clipping"]["pump"]["rate_clipped"] > 0
         assert abs(m["terminal_error"]["W_N"]) > sc.success.W_tol
 

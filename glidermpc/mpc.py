@@ -1,0 +1,324 @@
+"""Receding-horizon control on the SCP engine: the offline machinery, warm-started and shifted.
+
+Loop verb::
+
+    u = mpc.step(t, x_hat)
+
+``x_hat`` is the estimated model state at time ``t`` (from the EKF); ``u`` the command held over
+the next flight-computer cycle. The prediction uses the same transcription, QP assembly and
+backend as the offline optimiser: a zero-order hold whose first interval is one cycle, so the
+plan's first control is exactly what the actuators are asked to do. One SCP iteration per step
+(real-time iteration) by default, or iterations to convergence.
+
+Two objectives:
+
+* ``"track"``: follow the offline optimal schedule (states and controls) over a horizon of
+  fixed length that slides with time; past the schedule's end the reference is its final
+  state and zero rates. The QP keeps one pattern: OSQP is set up once and then updated.
+* ``"shrinking"``: re-optimise the rest of the manoeuvre, from ``t`` to ``tf``, to the target
+  climb inside a terminal box, at the offline problem's own cost; the horizon shrinks with
+  time (its intervals shorten, its pattern stays).
+
+Constraints are the offline problem's bounds: the stall margin on alpha, the battery's travel
+and speed (Xcm and UX), the bladder's range and the pump's speed (W and UW). A state that is
+already outside its bounds is not a crash: the QP's virtual control absorbs what cannot be met,
+and the violation is reported in :attr:`MPC.stats`. When a QP fails, the controller falls back
+to its previous plan, shifted by one cycle, and counts and logs the fallback.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .discretize import MultipleShooting
+from .problem import OptimalControlProblem
+from .qp.backends import QPSolution, make_backend
+from .scp import SCPSettings, SCPSolver, SCPStatus
+
+__all__ = ["MPCSettings", "MPC", "OBJECTIVES"]
+
+#: The MPC's objectives.
+OBJECTIVES = ("track", "shrinking")
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the receding-horizon controller (SI units).
+
+    Parameters
+    ----------
+    objective : {"track", "shrinking"}
+        Track the offline schedule, or re-optimise the rest of the manoeuvre to the target.
+    horizon : int
+        Intervals in the prediction horizon (>= 2).
+    cycle : float
+        Flight-computer cycle [s]: the first interval, over which the command is held.
+    interval : float or None
+        Length of the later intervals in ``track`` [s]; default ``cycle``.
+    iterations : int or None
+        SCP iterations per step; 1 is the real-time iteration, None runs to convergence.
+    q_track : tuple of float
+        ``track``: weights of the squared state errors, each divided by the model's scale of
+        that state, per second.
+    r_track : tuple of float
+        ``track``: weights of the squared control deviations from the schedule, scaled alike.
+    terminal_tol : tuple of float
+        ``shrinking``: half-widths of the terminal box around the target state, in the model's
+        state units.
+    max_substep : float
+        Longest RK4 substep of the prediction [s].
+    solver : str
+        QP backend: ``"osqp"`` (default), ``"clarabel"`` or ``"cvxpy"``.
+    """
+
+    objective: str = "track"          # "track" the offline schedule or "shrinking" horizon to the target
+    horizon: int = 20                 # prediction intervals
+    cycle: float = 4.0                # flight-computer cycle = first interval [s]
+    interval: float | None = None     # later intervals in "track" [s]; None: one cycle
+    iterations: int | None = 1        # SCP iterations per step (1: real-time iteration; None: converge)
+    q_track: tuple = (10.0, 10.0, 100.0, 10.0, 100.0, 10.0)  # state-error weights on (x - x_ref)/x_scale, per s
+    r_track: tuple = (0.01, 0.01)     # control-deviation weights on (u - u_ref)/u_scale, per s
+    terminal_tol: tuple = (0.005, 0.005, 0.005, 0.005, 0.02, 1e-4)  # "shrinking": terminal box [model units]
+    max_substep: float = 0.5          # RK4 substep of the prediction [s]
+    solver: str = "osqp"              # QP backend
+
+    def __post_init__(self):
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, (int, np.integer)) or self.horizon < 2:
+            raise ValueError(f"horizon must be an integer >= 2 intervals, got {self.horizon!r}")
+        for name in ("cycle", "max_substep") + (("interval",) if self.interval is not None else ()):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be a finite number of seconds > 0, got {v!r}")
+        if self.iterations is not None and (isinstance(self.iterations, bool) or
+                                            not isinstance(self.iterations, (int, np.integer)) or
+                                            self.iterations < 1):
+            raise ValueError(f"iterations must be an integer >= 1 or None, got {self.iterations!r}")
+        for name in ("q_track", "r_track", "terminal_tol"):
+            v = np.asarray(getattr(self, name), float)
+            if v.ndim != 1 or not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"{name} must be a sequence of finite numbers >= 0, got {getattr(self, name)!r}")
+
+    def replace(self, **changes) -> "MPCSettings":
+        """A copy with some fields changed, validated again.
+
+        Parameters
+        ----------
+        **changes
+            Field names and new values.
+        """
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+class _Injectable:
+    """A backend wrapper that fails the next ``pending`` solves (tests and drills)."""
+
+    def __init__(self, backend):
+        self.backend = backend
+        self.pending = 0
+        self.name = getattr(backend, "name", "backend")
+
+    def solve(self, data, warm=None):
+        if self.pending > 0:
+            self.pending -= 1
+            return QPSolution(False, None, None, "injected failure", 0, 0.0)
+        return self.backend.solve(data, warm)
+
+
+class MPC:
+    """Receding-horizon controller on the SCP engine.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The offline problem: model, tf, the target ``xf`` and the bounds (actuator limits and
+        stall margin). Its fixed controls are freed: the MPC commands every control.
+    reference : Schedule
+        The offline optimal schedule (tracked by ``track``; the first warm start of both).
+    settings : MPCSettings, optional
+        Tuning.
+
+    Attributes
+    ----------
+    plan : tuple or None
+        The latest plan ``(t, X, U)``: node times [s], states and the interval controls.
+    stats : dict
+        Per-step lists ``step_time_s``, ``iterations``, ``violation`` and ``timers``
+        (``linearise``, ``assemble``, ``solve`` [s]); ``fallbacks`` and ``fallback_log``.
+    """
+
+    def __init__(self, problem: OptimalControlProblem, reference, settings: MPCSettings | None = None):
+        if not isinstance(problem, OptimalControlProblem):
+            raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
+        settings = settings if settings is not None else MPCSettings()
+        if not isinstance(settings, MPCSettings):
+            raise TypeError(f"settings must be an MPCSettings, got {type(settings).__name__}")
+        for attr in ("state_at", "control_at", "t"):
+            if not hasattr(reference, attr):
+                raise TypeError("reference must be a Schedule (with state_at, control_at and t)")
+        model = problem.model
+        for name, n in (("q_track", model.n_x), ("r_track", model.n_u), ("terminal_tol", model.n_x)):
+            if len(getattr(settings, name)) != n:
+                raise ValueError(f"settings.{name} must have {n} entries for {type(model).__name__}, "
+                                 f"got {len(getattr(settings, name))}")
+        self.problem, self.reference, self.settings = problem, reference, settings
+        self.model = model
+        self.tf = problem.tf
+        self.transcription = MultipleShooting("zoh", max_substep=settings.max_substep)
+        self._backend = _Injectable(make_backend(settings.solver))
+        self._scp_settings = SCPSettings(max_iterations=settings.iterations or 100)
+        self._solver = None
+        self._grid_fixed = None
+        if settings.objective == "track":
+            dt = settings.interval or settings.cycle
+            self._grid_fixed = np.concatenate([[0.0], settings.cycle + dt * np.arange(settings.horizon)])
+        self.plan = None
+        self.stats = {"step_time_s": [], "iterations": [], "violation": [], "status": [],
+                      "timers": {"linearise": [], "assemble": [], "solve": []},
+                      "fallbacks": 0, "fallback_log": []}
+
+    # -- references and guesses ------------------------------------------------------------
+    def _reference(self, times):
+        """Schedule states and controls at absolute ``times``; past tf the target and zero rates."""
+        ref = self.reference
+        tf = float(ref.t[-1])
+        inside = times <= tf
+        X = np.empty((times.size, self.model.n_x))
+        U = np.zeros((times.size, self.model.n_u))
+        X[~inside] = self.problem.xf
+        if inside.any():
+            X[inside] = np.atleast_2d(ref.state_at(np.clip(times[inside], 0.0, tf)))
+            U[inside] = np.atleast_2d(ref.control_at(np.clip(times[inside], 0.0, tf)))
+        return X, U
+
+    def _shifted_plan(self, times):
+        """The last plan evaluated at absolute ``times`` (held at its ends)."""
+        tp, Xp, Up = self.plan
+        X = np.column_stack([np.interp(times, tp, Xp[:, i]) for i in range(Xp.shape[1])])
+        k = np.clip(np.searchsorted(tp, times, side="right") - 1, 0, Up.shape[0] - 1)
+        return X, Up[k]
+
+    def _guess(self, times, x_hat):
+        X, U = self._shifted_plan(times) if self.plan is not None else self._reference(times)
+        X = X.copy()
+        X[0] = x_hat
+        v = self.model.speed_index
+        X[:, v] = np.maximum(X[:, v], 0.05 * abs(x_hat[v]) + 1e-3)
+        return X, U[:-1]
+
+    # -- horizon problems ------------------------------------------------------------------
+    def _horizon_problem(self, t, x_hat):
+        """The horizon's problem and its node times (absolute)."""
+        s, p = self.settings, self.problem
+        if self._grid_fixed is not None:
+            grid = self._grid_fixed
+            X_ref, U_ref = self._reference(t + grid)
+            R = np.asarray(s.r_track) / self.model.u_scale ** 2
+            Q = np.asarray(s.q_track) / self.model.x_scale ** 2
+            xf, xf_tol = X_ref[-1], np.full(self.model.n_x, np.inf)
+            extra = dict(Q=Q, x_track=X_ref, u_track=U_ref)
+        else:
+            remaining = max(self.tf - t, 2.0 * s.cycle)
+            later = np.linspace(s.cycle, remaining, s.horizon)
+            grid = np.concatenate([[0.0], later])
+            R = p.R.copy()
+            xf, xf_tol = p.xf, np.asarray(s.terminal_tol, float)
+            extra = {}
+        x0_inside = np.clip(x_hat, p.x_lo, p.x_hi)
+        prob = OptimalControlProblem(
+            model=self.model, tf=float(grid[-1]), x0=x0_inside, xf=xf, xf_tol=xf_tol, N=s.horizon,
+            grid=grid, R=R, u_lo=p.u_lo, u_hi=p.u_hi, x_lo=p.x_lo, x_hi=p.x_hi,
+            name=f"MPC horizon at t = {t:.1f} s", **extra)
+        return prob, t + grid
+
+    # -- the loop verb -------------------------------------------------------------------------
+    def step(self, t, x_hat) -> np.ndarray:
+        """The command to hold over the cycle that starts at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Manoeuvre time [s].
+        x_hat : array_like
+            Estimated model state at ``t``, shape ``(n_x,)``.
+
+        Returns
+        -------
+        ndarray
+            The controls (for the rigid body ``UX`` [m/s] and ``UW`` [N/s]), inside their bounds.
+        """
+        t0 = time.perf_counter()
+        x_hat = np.asarray(x_hat, dtype=float)
+        if x_hat.shape != (self.model.n_x,) or not np.all(np.isfinite(x_hat)):
+            raise ValueError(f"x_hat must be {self.model.n_x} finite numbers, got {x_hat!r}")
+        if not np.isfinite(t):
+            raise ValueError(f"t must be a finite time [s], got {t!r}")
+        if x_hat[self.model.speed_index] <= 0:
+            raise ValueError(f"x_hat's speed must be > 0 m/s, got {x_hat[self.model.speed_index]}")
+        prob, times = self._horizon_problem(float(t), x_hat)
+        guess = self._guess(times, x_hat)
+        solver = self._solver
+        if solver is None or self._grid_fixed is None:
+            solver = SCPSolver(prob, guess, transcription=self.transcription, solver=self._backend,
+                               settings=self._scp_settings)
+            solver.restart(guess, x0=x_hat)
+            self._solver = solver
+        else:
+            solver.restart(guess, x0=x_hat, x_track=prob.x_track, u_track=prob.u_track)
+        solver.run()
+        cnt = solver.counters
+        solved = cnt.accepted > 0 or (cnt.qp_failures == 0 and solver.status is not SCPStatus.SOLVER_FAILED)
+        if solved and np.all(np.isfinite(solver.z)):
+            X, U = solver.X.copy(), solver.U.copy()
+            self.plan = (times, X, U)
+            violation = max([r.virtual_control for r in solver.history if np.isfinite(r.virtual_control)],
+                            default=0.0)
+        else:
+            X, U = self._fallback(times, guess, f"{solver.status.value}: {solver.message}", float(t))
+            violation = float("nan")
+        u = np.clip(U[0], self.problem.u_lo, self.problem.u_hi)
+        st = self.stats
+        st["step_time_s"].append(time.perf_counter() - t0)
+        st["iterations"].append(cnt.iterations)
+        st["violation"].append(violation)
+        st["status"].append(solver.status.value)
+        st["timers"]["linearise"].append(cnt.linearize_s)
+        st["timers"]["assemble"].append(cnt.assemble_s)
+        st["timers"]["solve"].append(cnt.qp_s)
+        return u
+
+    def _fallback(self, times, guess, reason, t):
+        """Keep flying the previous plan, shifted by a cycle; count and log it."""
+        X, U = guess[0], guess[1]
+        self.plan = (times, X, U)
+        self.stats["fallbacks"] += 1
+        self.stats["fallback_log"].append({"t": t, "reason": reason})
+        return X, U
+
+    def inject_failure(self, n: int = 1) -> None:
+        """Make the next ``n`` QP solves fail, as a solver failure would (for drills and tests).
+
+        Parameters
+        ----------
+        n : int
+            Number of failing solves, >= 1.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        self._backend.pending += int(n)
+
+    def summary(self) -> dict:
+        """Step-time percentiles [s], fallbacks and the largest reported violation."""
+        st = self.stats
+        times = np.asarray(st["step_time_s"])
+        out = {"steps": int(times.size), "fallbacks": st["fallbacks"]}
+        if times.size:
+            out.update(median=float(np.median(times)), p95=float(np.percentile(times, 95)), max=float(times.max()))
+        v = np.asarray(st["violation"], float)
+        out["max_violation"] = float(np.nanmax(v)) if np.isfinite(v).any() else 0.0
+        return out

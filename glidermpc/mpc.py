@@ -122,12 +122,16 @@ class _Injectable:
         self.backend = backend
         self.pending = 0
         self.name = getattr(backend, "name", "backend")
+        self.last_status = ""
 
     def solve(self, data, warm=None):
         if self.pending > 0:
             self.pending -= 1
-            return QPSolution(False, None, None, "injected failure", 0, 0.0)
-        return self.backend.solve(data, warm)
+            sol = QPSolution(False, None, None, "injected failure", 0, 0.0)
+        else:
+            sol = self.backend.solve(data, warm)
+        self.last_status = sol.status
+        return sol
 
 
 class MPC:
@@ -279,7 +283,8 @@ class MPC:
             violation = max([r.virtual_control for r in solver.history if np.isfinite(r.virtual_control)],
                             default=0.0)
         else:
-            X, U = self._fallback(times, guess, f"{solver.status.value}: {solver.message}", float(t))
+            reason = f"QP failed ({self._backend.last_status}); SCP {solver.status.value}: {solver.message}"
+            X, U = self._fallback(times, guess, reason, float(t))
             violation = float("nan")
         u = np.clip(U[0], self.problem.u_lo, self.problem.u_hi)
         st = self.stats

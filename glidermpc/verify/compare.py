@@ -12,7 +12,8 @@ SCP answer:
 * ``direct_shooting``: POST-like piecewise-constant controls on the same grid (SLSQP with
   sensitivity gradients), started from the SCP controls;
 * ``pseudospectral``: the SCP engine again, on Legendre-Gauss-Lobatto collocation
-  (:class:`glidermpc.collocation.LGLCollocation`), from its own initial guess.
+  (:class:`glidermpc.collocation.LGLCollocation`), from its own initial guess (for now
+  without the engine's second-order term, see :func:`default_lgl_settings`).
 
 and certifies the SCP answer with its dual costates (:func:`glidermpc.verify.certify`).
 
@@ -28,7 +29,7 @@ import time
 
 import numpy as np
 
-__all__ = ["METHODS", "compare_methods", "default_lgl", "to_jsonable", "format_table"]
+__all__ = ["METHODS", "compare_methods", "default_lgl", "default_lgl_settings", "to_jsonable", "format_table"]
 
 #: The methods in the order they run and print.
 METHODS = ("scp", "indirect", "indirect_shooting", "direct_shooting", "pseudospectral")
@@ -97,8 +98,30 @@ def _deviation(ref, entry):
     return {"V_mps": d[0], "gamma_deg": math.degrees(d[1]), "Wt_mps2": d[2]}
 
 
+def default_lgl_settings(settings=None):
+    """SCP settings for the pseudospectral run: ``settings`` without the dynamics' curvature.
+
+    The engine's second-order term (the Lagrangian curvature convexified by sigma J'J and
+    checked by a banded Cholesky factorisation) assumes the narrow band of a multiple-shooting
+    pattern. On LGL segments the band is about 250 wide: each check costs about 0.3 s and the
+    iteration stalls at tf = 60 s, Ralpha = 1. Without it, SCP on LGL converges in every case
+    tried (up to about 100 iterations, so the limit is raised to at least 300).
+
+    Parameters
+    ----------
+    settings : SCPSettings, optional
+        The settings of the multiple-shooting run (default ``SCPSettings()``).
+    """
+    import dataclasses
+
+    from ..scp import SCPSettings
+
+    s = settings if settings is not None else SCPSettings()
+    return dataclasses.replace(s, second_order=False, max_iterations=max(s.max_iterations, 300))
+
+
 def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, lgl=None,
-                    strategy="auto", progress=None):
+                    lgl_settings=None, strategy="auto", progress=None):
     """Solve a point-mass problem by every method; costs, times, deviations and a certificate.
 
     Parameters
@@ -114,6 +137,9 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
         SCP tuning of both SCP runs.
     lgl : LGLCollocation, optional
         The pseudospectral transcription; default :func:`default_lgl` of ``problem.N``.
+    lgl_settings : SCPSettings, optional
+        SCP tuning of the pseudospectral run; default :func:`default_lgl_settings` of
+        ``settings`` (no second-order term; the entry's ``second_order`` says which).
     strategy : str
         Initial-guess strategy of both SCP runs (see :data:`glidermpc.pullup.STRATEGIES`).
     progress : callable, optional
@@ -158,7 +184,9 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
         "indirect_shooting": lambda: _from_verify(solve_indirect_shooting(problem, lam_scp[0])),
         "direct_shooting": lambda: _from_verify(solve_direct_shooting(problem, sched.control_at(sched.t),
                                                                       estimate_lam=False)),
-        "pseudospectral": lambda: _pseudospectral(problem, lgl, solver, settings, strategy, sched),
+        "pseudospectral": lambda: _pseudospectral(problem, lgl, solver,
+                                                  lgl_settings if lgl_settings is not None
+                                                  else default_lgl_settings(settings), strategy),
     }
     needs_lam = {"indirect", "indirect_shooting"}
     for name in METHODS[1:]:
@@ -191,7 +219,7 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
             "methods": out, "certificate": cert, "total_time_s": time.perf_counter() - t0}
 
 
-def _pseudospectral(problem, lgl, solver, settings, strategy, sched_ms):
+def _pseudospectral(problem, lgl, solver, settings, strategy):
     from ..pullup import solve_pullup
 
     lgl = lgl if lgl is not None else default_lgl(problem.N)
@@ -201,6 +229,7 @@ def _pseudospectral(problem, lgl, solver, settings, strategy, sched_ms):
     entry = _from_schedule(s, np.linspace(0.0, problem.tf, 4 * len(s.t) + 1))
     entry["nodes"] = int(lgl.n_nodes)
     entry["segments"] = int(lgl.segments)
+    entry["second_order"] = bool(settings.second_order)
     return entry
 
 

@@ -245,7 +245,8 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
         The MPC's problem (actuator limits as bounds); default
         :func:`sim.planning.offline_problem`.
     mpc_settings : MPCSettings, optional
-        The MPC's settings.
+        The MPC's settings; default ``MPCSettings(cycle=scenario.run.cycle)``. Its cycle must
+        be the scenario's.
 
     Returns
     -------
@@ -266,5 +267,9 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
         return OpenLoopReplay(schedule, scenario.run.cycle)
     from glidermpc.mpc import MPC, MPCSettings
 
-    mpc = MPC(problem, schedule, settings=mpc_settings if mpc_settings is not None else MPCSettings())
+    settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle)
+    if abs(settings.cycle - scenario.run.cycle) > 1e-12:
+        raise ValueError(f"mpc_settings.cycle = {settings.cycle!r} s must be the scenario's cycle "
+                         f"{scenario.run.cycle!r} s (the plan's first interval is the held command)")
+    mpc = MPC(problem, schedule, settings=settings)
     return MPCController(mpc, reference=schedule)

@@ -204,7 +204,8 @@ def plot_comparison(path, summaries: dict, per_run: dict, title: str = ""):
             runs = per_run[n]
             vals = [r[key] if isinstance(key, str) else r[key[0]][key[1]] for r in runs]
             data.append(np.abs(np.array([v if v is not None else np.nan for v in vals], float)))
-        ax.boxplot([d[np.isfinite(d)] for d in data], labels=names)
+        ax.boxplot([d[np.isfinite(d)] for d in data])
+        ax.set_xticks(range(1, len(names) + 1), names)
         for i, d in enumerate(data):
             ax.plot(np.full(len(d), i + 1) + np.random.default_rng(i).uniform(-0.15, 0.15, len(d)), d, ".",
                     alpha=0.5, ms=4)

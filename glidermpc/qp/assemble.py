@@ -96,6 +96,12 @@ class QPData:
         Constraint bounds; ``l == u`` marks an equality.
     n_eq : int
         The first ``n_eq`` rows are the defect equalities.
+    n_virtual : int
+        When > 0, the last ``2 n_virtual`` variables are the virtual controls ``nu_plus,
+        nu_minus`` of the defect rows (each with the L1 weight in ``q``), and the rows after
+        the defects bound every variable in order. A backend may then solve the hard QP (no
+        virtual control) first; its solution is the elastic QP's whenever the defects'
+        multipliers stay below the L1 weight (exact penalty).
     """
 
     P: sp.csc_matrix
@@ -104,6 +110,7 @@ class QPData:
     l: np.ndarray
     u: np.ndarray
     n_eq: int
+    n_virtual: int = 0
 
 
 class TrustRegionQP:
@@ -283,7 +290,7 @@ class TrustRegionQP:
         hi_d = np.maximum((self.z_hi - z) / s, lo_d)
         l = np.concatenate([rhs, lo_d, np.zeros(2 * nc)])
         u = np.concatenate([rhs, hi_d, np.full(2 * nc, np.inf)])
-        return QPData(self.P, self._linear_term(rhs), self.A, l, u, nc)
+        return QPData(self.P, self._linear_term(rhs), self.A, l, u, nc, nc)
 
     def _convexify(self, P, Js, trust) -> float:
         """Add sigma J'J (zero on the linearised defects) until the step's Hessian is positive definite.

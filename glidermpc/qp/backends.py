@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .assemble import QPData
+
 __all__ = ["QPSolution", "OSQPBackend", "ClarabelBackend", "CvxpyBackend", "BACKENDS", "make_backend",
            "OSQP_SETTINGS"]
 
@@ -51,6 +53,8 @@ class QPSolution:
         Solver iterations.
     time_s : float
         Wall time of the solve [s].
+    fallback : bool
+        True when another solver finished the QP.
     """
 
     ok: bool
@@ -59,10 +63,17 @@ class QPSolution:
     status: str
     iterations: int
     time_s: float
+    fallback: bool = False
 
 
 class OSQPBackend:
     """OSQP, set up once on the first QP and then updated and warm-started.
+
+    On an SCP subproblem (``data.n_virtual > 0``) OSQP solves the hard QP, the linearised
+    defects as equalities without virtual control: ADMM converges on it in tens of iterations,
+    while the elastic form (an L1 term whose weight dwarfs the cost) stalls it for thousands.
+    The hard solution is the elastic one whenever the defects' multipliers stay below the L1
+    weight; otherwise (or when the hard QP is infeasible) the elastic QP goes to Clarabel.
 
     Parameters
     ----------
@@ -78,8 +89,10 @@ class OSQPBackend:
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
         self.fallback = fallback
         self.fallbacks = 0
+        self.elastic_solves = 0
         self._solver = None
         self._n_setups = 0
+        self._hard = None
 
     @property
     def setups(self) -> int:
@@ -96,9 +109,15 @@ class OSQPBackend:
         warm : tuple, optional
             Primal and dual start.
         """
+        t0 = time.perf_counter()
+        if data.n_virtual:
+            return self._solve_hard_first(data, warm, t0)
+        return self._solve(data, data, warm, t0)
+
+    def _solve(self, data, elastic, warm, t0) -> QPSolution:
+        """OSQP on ``data``; a failure goes to Clarabel on ``elastic`` when ``fallback``."""
         import osqp
 
-        t0 = time.perf_counter()
         l = np.where(np.isinf(data.l), -osqp.constant("OSQP_INFTY"), data.l)
         u = np.where(np.isinf(data.u), osqp.constant("OSQP_INFTY"), data.u)
         if self._solver is None:
@@ -113,15 +132,56 @@ class OSQPBackend:
         status = res.info.status
         ok = status == "solved" and res.x is not None and np.all(np.isfinite(res.x))
         if not ok and self.fallback:
-            # ADMM stalls on some badly conditioned subproblems (for example an infeasible
-            # request whose virtual controls stay large); the interior-point method does not
+            # ADMM stalls on some badly conditioned subproblems; the interior-point method does not
             self.fallbacks += 1
-            sol = ClarabelBackend().solve(data)
+            sol = ClarabelBackend().solve(elastic)
             sol.status = f"osqp {status}; clarabel {sol.status}"
             sol.time_s = time.perf_counter() - t0
+            sol.fallback = True
             return sol
         return QPSolution(ok, res.x if ok else None, res.y if ok else None, status, int(res.info.iter),
                           time.perf_counter() - t0)
+
+    def _hard_view(self, data):
+        """The hard QP: the first n_z columns of P and A (contiguous in CSC), the defect and z rows."""
+        nc = data.n_eq
+        nz = data.P.shape[0] - 2 * data.n_virtual
+        if self._hard is None:
+            P = data.P[:nz, :nz].tocsc()
+            A = data.A[:nc + nz, :nz].tocsc()
+            P.sort_indices()
+            A.sort_indices()
+            if P.nnz != data.P.indptr[nz] or A.nnz != data.A.indptr[nz]:
+                raise ValueError("QPData with virtual controls must couple them to nothing but their rows")
+            self._hard = (nz, P, A)
+        nz, P, A = self._hard
+        P.data = data.P.data[:P.nnz]
+        A.data = data.A.data[:A.nnz]
+        return nz, QPData(P, data.q[:nz], A, data.l[:nc + nz], data.u[:nc + nz], nc)
+
+    def _solve_hard_first(self, data, warm, t0) -> QPSolution:
+        nc = data.n_eq
+        nz, hard = self._hard_view(data)
+        if warm is not None and warm[0] is not None:
+            warm = (warm[0][:nz], warm[1][:nc + nz])
+        sol = self._solve(hard, data, warm, t0)
+        if getattr(sol, "fallback", False):
+            return sol
+        penalty = data.q[nz:]
+        if sol.ok:
+            y_def = sol.y[:nc]
+            if np.all(np.abs(y_def) <= penalty[:nc]):
+                x = np.concatenate([sol.x, np.zeros(2 * nc)])
+                # multipliers of nu_plus >= 0 and nu_minus >= 0 from stationarity in nu
+                y = np.concatenate([sol.y, y_def - penalty[:nc], -penalty[nc:] - y_def])
+                return QPSolution(True, x, y, sol.status, sol.iterations, time.perf_counter() - t0)
+        # the defects cannot be met within the L1 weight (or at all): the elastic QP decides
+        self.elastic_solves += 1
+        el = ClarabelBackend().solve(data)
+        el.status = f"osqp hard {sol.status}; clarabel elastic {el.status}"
+        el.iterations += sol.iterations
+        el.time_s = time.perf_counter() - t0
+        return el
 
 
 class _ConeForm:

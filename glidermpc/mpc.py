@@ -81,7 +81,7 @@ class MPCSettings:
     q_track: tuple = (10.0, 10.0, 100.0, 10.0, 100.0, 10.0)  # state-error weights on (x - x_ref)/x_scale, per s
     r_track: tuple = (0.01, 0.01)     # control-deviation weights on (u - u_ref)/u_scale, per s
     terminal_tol: tuple = (0.005, 0.005, 0.005, 0.005, 0.02, 1e-4)  # "shrinking": terminal box [model units]
-    max_substep: float = 0.5          # RK4 substep of the prediction [s]
+    max_substep: float = 1.0          # RK4 substep of the prediction [s] (the pitch mode takes seconds)
     solver: str = "osqp"              # QP backend
 
     def __post_init__(self):
@@ -182,22 +182,33 @@ class MPC:
             dt = settings.interval or settings.cycle
             self._grid_fixed = np.concatenate([[0.0], settings.cycle + dt * np.arange(settings.horizon)])
         self.plan = None
+        self._ref_table = None
         self.stats = {"step_time_s": [], "iterations": [], "violation": [], "status": [],
                       "timers": {"linearise": [], "assemble": [], "solve": []},
                       "fallbacks": 0, "fallback_log": []}
 
     # -- references and guesses ------------------------------------------------------------
     def _reference(self, times):
-        """Schedule states and controls at absolute ``times``; past tf the target and zero rates."""
-        ref = self.reference
-        tf = float(ref.t[-1])
-        inside = times <= tf
+        """Schedule states and controls at absolute ``times``; past tf the target and zero rates.
+
+        The schedule is tabulated once (states integrated from its nodes every 0.05 s) and
+        interpolated linearly, so that a step does not integrate the reference again.
+        """
+        if self._ref_table is None:
+            ref = self.reference
+            tf = float(ref.t[-1])
+            tt = np.linspace(0.0, tf, max(2, int(np.ceil(tf / 0.05)) + 1))
+            self._ref_table = (tt, np.atleast_2d(ref.state_at(tt)), np.atleast_2d(ref.control_at(tt)))
+        tt, Xt, Ut = self._ref_table
+        inside = times <= tt[-1]
         X = np.empty((times.size, self.model.n_x))
         U = np.zeros((times.size, self.model.n_u))
         X[~inside] = self.problem.xf
-        if inside.any():
-            X[inside] = np.atleast_2d(ref.state_at(np.clip(times[inside], 0.0, tf)))
-            U[inside] = np.atleast_2d(ref.control_at(np.clip(times[inside], 0.0, tf)))
+        ti = times[inside]
+        for i in range(self.model.n_x):
+            X[inside, i] = np.interp(ti, tt, Xt[:, i])
+        for j in range(self.model.n_u):
+            U[inside, j] = np.interp(ti, tt, Ut[:, j])
         return X, U
 
     def _shifted_plan(self, times):
@@ -264,16 +275,20 @@ class MPC:
             raise ValueError(f"t must be a finite time [s], got {t!r}")
         if x_hat[self.model.speed_index] <= 0:
             raise ValueError(f"x_hat's speed must be > 0 m/s, got {x_hat[self.model.speed_index]}")
-        prob, times = self._horizon_problem(float(t), x_hat)
-        guess = self._guess(times, x_hat)
         solver = self._solver
-        if solver is None or self._grid_fixed is None:
+        if solver is not None and self._grid_fixed is not None:
+            # tracking: same grid and pattern; only x0, the reference and the guess change
+            times = float(t) + self._grid_fixed
+            X_ref, U_ref = self._reference(times)
+            guess = self._guess(times, x_hat)
+            solver.restart(guess, x0=x_hat, x_track=X_ref, u_track=U_ref)
+        else:
+            prob, times = self._horizon_problem(float(t), x_hat)
+            guess = self._guess(times, x_hat)
             solver = SCPSolver(prob, guess, transcription=self.transcription, solver=self._backend,
                                settings=self._scp_settings)
             solver.restart(guess, x0=x_hat)
             self._solver = solver
-        else:
-            solver.restart(guess, x0=x_hat, x_track=prob.x_track, u_track=prob.u_track)
         solver.run()
         cnt = solver.counters
         solved = cnt.accepted > 0 or (cnt.qp_failures == 0 and solver.status is not SCPStatus.SOLVER_FAILED)

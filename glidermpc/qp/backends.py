@@ -93,6 +93,7 @@ class OSQPBackend:
         self._solver = None
         self._n_setups = 0
         self._hard = None
+        self._infinity = None
 
     @property
     def setups(self) -> int:
@@ -118,8 +119,10 @@ class OSQPBackend:
         """OSQP on ``data``; a failure goes to Clarabel on ``elastic`` when ``fallback``."""
         import osqp
 
-        l = np.where(np.isinf(data.l), -osqp.constant("OSQP_INFTY"), data.l)
-        u = np.where(np.isinf(data.u), osqp.constant("OSQP_INFTY"), data.u)
+        if self._infinity is None:
+            self._infinity = float(osqp.constant("OSQP_INFTY"))    # a slow lookup: once
+        l = np.maximum(data.l, -self._infinity)
+        u = np.minimum(data.u, self._infinity)
         if self._solver is None:
             self._solver = osqp.OSQP()
             self._solver.setup(data.P, data.q, data.A, l, u, **self.settings)

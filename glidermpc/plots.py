@@ -6,7 +6,7 @@ import tempfile
 
 import numpy as np
 
-__all__ = ["plot_glide_polar", "plot_pullups"]
+__all__ = ["plot_glide_polar", "plot_pullups", "rigid_panel_columns", "plot_rigid_pullups", "plot_depth_range"]
 
 
 def _figure():
@@ -93,6 +93,103 @@ def plot_pullups(path, labelled):
     ax.set_ylabel("depth z [m]")
     ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def rigid_panel_columns(result) -> dict:
+    """Columns for the rigid-body figures (8-10) of a schedule or baseline of either model.
+
+    A 3-state schedule has no centre of mass: its ``Xcm_cm`` and ``xcm_rate_mmps`` are NaN and
+    its theta is gamma + alpha.
+
+    Parameters
+    ----------
+    result : Schedule or BaselineResult
+        Anything with ``table()`` giving :func:`~glidermpc.edges.edge_columns`.
+
+    Returns
+    -------
+    dict
+        ``t_s, V_cmps, alpha_deg, theta_deg, gamma_deg, Xcm_cm, xcm_rate_mmps, net_mass_kg,
+        x_m, z_m``.
+    """
+    cols = dict(result.table())
+    cols["V_cmps"] = cols["V_mps"] * 100.0
+    if "theta_deg" not in cols:
+        cols["theta_deg"] = cols["gamma_deg"] + cols["alpha_deg"]
+    nan = np.full_like(cols["t_s"], np.nan)
+    cols["xcm_rate_mmps"] = cols["xcm_rate_cmps"] * 10.0 if "xcm_rate_cmps" in cols else nan
+    cols.setdefault("Xcm_cm", nan)
+    return cols
+
+
+def plot_rigid_pullups(path, labelled, title=None):
+    """Report figs. 8 and 10: V, alpha, theta, gamma, Xcm, net mass, Xcm rate and the flight path.
+
+    Parameters
+    ----------
+    path : str
+        PNG destination.
+    labelled : list of (str, Schedule or BaselineResult)
+        The trajectories, each with a legend label; 3-state schedules leave the Xcm panels empty.
+    title : str, optional
+        Figure title.
+    """
+    plt = _figure()
+    fig, axes = plt.subplots(3, 3, figsize=(13, 10))
+    panels = [("V_cmps", "V [cm/s]"), ("alpha_deg", "angle of attack alpha [deg]"),
+              ("theta_deg", "pitch theta [deg]"), ("gamma_deg", "flight-path angle gamma [deg]"),
+              ("Xcm_cm", "centre of mass Xcm [cm]"), ("net_mass_kg", "net buoyancy mass [kg]"),
+              ("xcm_rate_mmps", "Xcm rate [mm/s]")]
+    for label, result in labelled:
+        cols = rigid_panel_columns(result)
+        for ax, (key, ylabel) in zip(axes.flat, panels):
+            ax.plot(cols["t_s"], cols[key], label=label)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(ylabel)
+        axes.flat[7].plot(cols["x_m"], cols["z_m"], label=label)
+    ax = axes.flat[7]
+    ax.invert_yaxis()
+    ax.set_xlabel("range x [m]")
+    ax.set_ylabel("depth z [m]")
+    axes.flat[8].axis("off")
+    for ax in axes.flat[:8]:
+        ax.grid(alpha=0.3)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    axes.flat[8].legend(handles, labels, loc="center", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_depth_range(path, labelled, title=None):
+    """Report fig. 9: depth against range of the trajectories.
+
+    Parameters
+    ----------
+    path : str
+        PNG destination.
+    labelled : list of (str, Schedule or BaselineResult)
+        The trajectories, each with a legend label.
+    title : str, optional
+        Figure title.
+    """
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, result in labelled:
+        cols = result.table()
+        ax.plot(cols["x_m"], cols["z_m"], label=label)
+    ax.invert_yaxis()
+    ax.set_xlabel("range x [m]")
+    ax.set_ylabel("depth z [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=9)
+    if title:
+        ax.set_title(title)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

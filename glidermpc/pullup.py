@@ -34,7 +34,9 @@ STRATEGIES = {
 
 #: Initial-guess strategies for the rigid body (:mod:`glidermpc.guess`): the shapes each tries.
 RIGID_STRATEGIES = {
-    "auto": ("point-mass", "straight"),             # the mapped 3-state optimum; straight line if that fails
+    # measured on the report's cases: with the pump fixed the straight line converges in 7-14
+    # iterations and the mapped 3-state optimum in 56-100; with the pump free only the latter converges
+    "auto": ("straight", "point-mass"),             # the pump freed: ("point-mass", "straight")
     "point-mass": ("point-mass",),
     "straight": ("straight",),
     "multistart": ("point-mass", "straight", "point-mass-quick"),  # keep the best
@@ -165,8 +167,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     strategy : str
         Initial-guess strategy, one of :data:`STRATEGIES` (point mass) or
         :data:`RIGID_STRATEGIES` (rigid body); ignored when ``guess`` is given. ``auto`` tries
-        the physically shaped guess (point mass: dive-then-climb; rigid body: the 3-state
-        optimum mapped onto the rigid body) and falls back to a straight line; ``multistart``
+        the physically shaped guess (point mass: dive-then-climb) and falls back to a straight
+        line; for the rigid body it tries the straight line first with the pump fixed and the
+        3-state optimum mapped onto the rigid body first with the pump free. ``multistart``
         runs every shape and keeps the cheapest converged one.
     guess : tuple of ndarray, optional
         Your own initial states and controls on the transcription's nodes.
@@ -196,7 +199,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if guess is not None:
         shapes = [("user", guess)]
     elif isinstance(problem.model, (PointMassModel, RigidBodyModel)):
-        shapes = [(name, None) for name in table[strategy]]
+        names = table[strategy]
+        if rigid and strategy == "auto" and 1 not in problem.fixed_controls:
+            names = names[::-1]
+        shapes = [(name, None) for name in names]
     else:
         raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
     best, attempts = None, []

@@ -27,7 +27,8 @@ from .models import RigidBodyModel
 from .params import SLOCUM_REPORT, GliderParams
 from .problem import OptimalControlProblem
 
-__all__ = ["rigid_body_problem", "rigid_end_states", "free_pump_ru", "REPORT_RU", "RIGID_DEFAULTS"]
+__all__ = ["rigid_body_problem", "rigid_end_states", "free_pump_ru", "REPORT_RU", "RIGID_DEFAULTS",
+           "fixed_shift_baseline", "BaselineResult"]
 
 #: RU of the fixed-pump (report) case [1/(N/s)^2]: the 3-state RU = 100 on U = dWt/dt, for UW = m U.
 REPORT_RU = 100.0 / SLOCUM_REPORT.m ** 2
@@ -228,3 +229,188 @@ def rigid_body_problem(tf=60.0, r_x=1.0, r_u=None, N=100, V=0.77, alpha0=math.ra
                 + (" Table 1" if table1 else "") + (" free pump" if free_pump else " fixed pump"))
     return OptimalControlProblem(model=model, tf=tf, x0=x0, xf=xf, N=int(N), R=[r_x, r_u], u_lo=u_lo,
                                  u_hi=u_hi, x_lo=x_lo, x_hi=x_hi, fixed_controls=fixed, name=name)
+
+
+@dataclass
+class BaselineResult:
+    """The report's "fixed cg shift at half time", flown with ``solve_ivp`` (rtol 1e-10).
+
+    It has the attributes a :class:`~glidermpc.schedule.Schedule` has for export and plots
+    (``model``, ``t``, ``X``, ``control_at``, ``position``, ``table``).
+
+    Attributes
+    ----------
+    problem : OptimalControlProblem
+        The rigid-body problem whose end states and tf it uses.
+    window : float
+        Length of the Xcm shift [s], centred at tf / 2.
+    t : ndarray
+        Output times [s]: the problem's nodes and the window's edges.
+    X : ndarray
+        States at ``t``, shape ``(n, 6)``.
+    pump_rate : float
+        The constant UW [N/s].
+    xcm_rate : float
+        UX inside the window [m/s].
+    terminal_error : dict
+        ``x(tf) - xf`` by state name, SI units.
+    nfev : int
+        Right-hand-side evaluations of the integration.
+    """
+
+    problem: OptimalControlProblem
+    window: float
+    t: np.ndarray
+    X: np.ndarray
+    pump_rate: float
+    xcm_rate: float
+    terminal_error: dict
+    nfev: int
+    _position: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def model(self):
+        """The rigid-body model flown."""
+        return self.problem.model
+
+    @property
+    def window_times(self) -> tuple:
+        """Start and end of the Xcm shift [s]."""
+        tf = self.problem.tf
+        return 0.5 * (tf - self.window), 0.5 * (tf + self.window)
+
+    def control_at(self, t):
+        """Controls ``(UX, UW)`` at times ``t`` [s] (inside the window at its rate, else 0).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times in [0, tf].
+        """
+        t = np.asarray(t, float)
+        t0, t1 = self.window_times
+        ux = np.where((t >= t0) & (t < t1), self.xcm_rate, 0.0)
+        return np.stack([ux, np.full_like(ux, self.pump_rate)], axis=-1)
+
+    def position(self):
+        """Range and depth [m] at ``t``, depth positive down."""
+        return self._position
+
+    def table(self) -> dict:
+        """Columns with units in their names, as :meth:`Schedule.table` gives them."""
+        from .edges import edge_columns
+
+        return edge_columns(self)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dictionary: SI values, with a ``units`` map."""
+        model = self.model
+        U = self.control_at(self.t)
+        pos = self.position()
+        t0, t1 = self.window_times
+        units = {"t": "s", "window": "s", "window_start": "s", "window_end": "s", "pump_rate": "N/s",
+                 "xcm_rate": "m/s", "position.x": "m", "position.z": "m"}
+        units.update({f"states.{n}": u for n, u in zip(model.state_names, model.state_units)})
+        units.update({f"controls.{n}": u for n, u in zip(model.control_names, model.control_units)})
+        units.update({f"terminal_error.{n}": u for n, u in zip(model.state_names, model.state_units)})
+        return {
+            "kind": "fixed_shift_baseline",
+            "model": type(model).__name__,
+            "problem": self.problem.name,
+            "tf": self.problem.tf,
+            "window": self.window,
+            "window_start": t0,
+            "window_end": t1,
+            "pump_rate": self.pump_rate,
+            "xcm_rate": self.xcm_rate,
+            "t": self.t.tolist(),
+            "states": {n: self.X[:, i].tolist() for i, n in enumerate(model.state_names)},
+            "controls": {n: U[:, j].tolist() for j, n in enumerate(model.control_names)},
+            "position": {"x": pos[:, 0].tolist(), "z": pos[:, 1].tolist()},
+            "x0": self.problem.x0.tolist(),
+            "xf": self.problem.xf.tolist(),
+            "terminal_error": self.terminal_error,
+            "rtol": 1e-10,
+            "nfev": self.nfev,
+            "units": units,
+        }
+
+    def to_json(self, path) -> None:
+        """Write :meth:`to_dict` as JSON, atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination.
+        """
+        import json
+
+        from .schedule import atomic_write_text
+
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
+
+
+def fixed_shift_baseline(problem: OptimalControlProblem, window: float, rtol: float = 1e-10) -> BaselineResult:
+    """Fly the report's baseline: constant pump, Xcm shifted at a constant rate at half time.
+
+    The pump runs at (Wf - W0) / tf from 0 to tf; Xcm moves from x0's to xf's value at a
+    constant rate over ``window`` seconds centred at tf / 2, and is held otherwise. The
+    result is integrated from x0 with ``solve_ivp`` (DOP853), piece by piece so that the
+    integrator never steps across the rate's jumps.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        A rigid-body problem (see :func:`rigid_body_problem`): its model, x0, xf, tf and grid.
+    window : float
+        Length of the shift [s], in (0, tf].
+    rtol : float
+        Relative tolerance of the integrator, in (0, 1e-3].
+
+    Returns
+    -------
+    BaselineResult
+        Trajectory and ``terminal_error`` = x(tf) - xf.
+    """
+    from scipy.integrate import solve_ivp
+
+    if not isinstance(problem, OptimalControlProblem) or not isinstance(problem.model, RigidBodyModel):
+        raise TypeError("problem must be an OptimalControlProblem on a RigidBodyModel "
+                        f"(see rigid_body_problem), got {type(problem).__name__}")
+    tf = problem.tf
+    window = _real("window", window, 0.0, tf, lo_open=True, unit="s")
+    rtol = _real("rtol", rtol, 0.0, 1e-3, lo_open=True)
+    x0, xf = problem.x0, problem.xf
+    pump = (xf[4] - x0[4]) / tf
+    rate = (xf[5] - x0[5]) / window
+    t0, t1 = 0.5 * (tf - window), 0.5 * (tf + window)
+    t = np.union1d(problem.grid, [t0, t1])
+    t = t[np.concatenate([[True], np.diff(t) > 1e-9 * tf])]
+    model = problem.model
+    X = np.empty((len(t), 6))
+    pos = np.empty((len(t), 2))
+    X[0], pos[0] = x0, 0.0
+    y = np.concatenate([x0, [0.0, 0.0]])
+    nfev = 0
+    for lo, hi, ux in ((0.0, t0, 0.0), (t0, t1, rate), (t1, tf, 0.0)):
+        if hi - lo <= 1e-9 * tf:
+            continue
+        u = np.array([[ux, pump]])
+
+        def rhs(_t, yy, u=u):
+            x = yy[:6]
+            f = model.evaluate(x[None, :], u, False)[0][0]
+            g = x[2] - x[1]
+            return np.concatenate([f, (x[0] * math.cos(g), -x[0] * math.sin(g))])
+
+        sel = (t > lo) & (t <= hi)
+        sol = solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=rtol, atol=1e-12, t_eval=t[sel])
+        nfev += sol.nfev
+        if sol.status != 0:
+            X[sel], pos[sel] = np.nan, np.nan
+            break
+        X[sel], pos[sel] = sol.y[:6].T, sol.y[6:].T
+        y = sol.y[:, -1]
+    err = {n: float(X[-1, i] - xf[i]) for i, n in enumerate(model.state_names)}
+    return BaselineResult(problem=problem, window=window, t=t, X=X, pump_rate=float(pump), xcm_rate=float(rate),
+                          terminal_error=err, nfev=nfev, _position=pos)

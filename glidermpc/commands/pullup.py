@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 import sys
 
-from ._args import add_point_mass_problem_flags, point_mass_problem
+from ._args import add_point_mass_problem_flags, add_rigid_body_problem_flags, problem_from_args
 
 __all__ = ["register", "run"]
 
@@ -19,8 +19,11 @@ def register(sub):
     """
     pu = sub.add_parser("pullup", help="the optimal open-loop pull-up by SCP")
     add_point_mass_problem_flags(pu)
+    add_rigid_body_problem_flags(pu)
     pu.add_argument("--interpolation", choices=("foh", "zoh"), default="foh", help="control hold (default foh)")
-    pu.add_argument("--strategy", default="auto", help="initial guess: auto, dive-then-climb, straight, multistart")
+    pu.add_argument("--strategy", default="auto",
+                    help="initial guess: auto, multistart, straight; point mass also dive-then-climb, rigid body "
+                         "also point-mass (the 3-state optimum mapped)")
     pu.add_argument("--verbose", action="store_true", help="print the SCP iteration table")
     pu.add_argument("--json", metavar="PATH", help="write the schedule as JSON")
     pu.add_argument("--csv", metavar="PATH", help="write the schedule as CSV (units in column names)")
@@ -37,36 +40,65 @@ def run(args) -> int:
         Parsed flags.
     """
     from ..discretize import MultipleShooting
-    from ..pullup import solve_pullup
-    from ..scp import SCPSettings
-    from ..units import pump_rate_ccps_from_U
+    from ..pullup import default_settings, solve_pullup
 
-    problem = point_mass_problem(args)
+    problem = problem_from_args(args)
     sched = solve_pullup(problem, strategy=args.strategy, solver=args.solver,
                          transcription=MultipleShooting(args.interpolation),
-                         settings=SCPSettings(verbose=args.verbose))
-    X = sched.X
-    u = sched.control_at(sched.t)
-    err = sched.flyout.get("target_error", {})
+                         settings=default_settings(problem, verbose=args.verbose))
     print(f"status      {sched.status}: {sched.message}")
     print(f"cost        {sched.cost:.6g}   (fixed part {sched.cost_fixed:.6g})")
     print(f"iterations  {sched.iterations}   time {sched.solve_time_s * 1e3:.0f} ms   guess {sched.strategy}")
-    print(f"peak |alpha| {math.degrees(abs(u[:, 0]).max()):.3f} deg   peak |pump| "
-          f"{abs(pump_rate_ccps_from_U(u[:, 1])).max():.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
-    if err:
-        print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
-              f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")
+    if args.model == "rigid-body":
+        _summary_rigid(sched)
+    else:
+        _summary_point_mass(sched)
     if args.json:
         sched.to_json(args.json)
     if args.csv:
         sched.to_csv(args.csv)
     if args.plot:
-        from ..plots import plot_pullups
+        if args.model == "rigid-body":
+            from ..plots import plot_rigid_pullups
 
-        plot_pullups(args.plot, [(problem.name, sched)])
+            plot_rigid_pullups(args.plot, [(problem.name, sched)])
+        else:
+            from ..plots import plot_pullups
+
+            plot_pullups(args.plot, [(problem.name, sched)])
     if sched.status == "infeasible":
         v = sched.violation or {}
         print(f"glidermpc pullup: infeasible: cannot reach the final state; least violation "
               f"{v.get('value', float('nan')):.3g} {v.get('unit', '')} in {v.get('state', '?')}", file=sys.stderr)
         return 1
     return 0 if sched.status == "converged" else 3
+
+
+def _summary_point_mass(sched):
+    from ..units import pump_rate_ccps_from_U
+
+    X = sched.X
+    u = sched.control_at(sched.t)
+    err = sched.flyout.get("target_error", {})
+    print(f"peak |alpha| {math.degrees(abs(u[:, 0]).max()):.3f} deg   peak |pump| "
+          f"{abs(pump_rate_ccps_from_U(u[:, 1])).max():.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
+    if err:
+        print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
+              f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")
+
+
+def _summary_rigid(sched):
+    from ..units import pump_rate_ccps_from_UW
+
+    X = sched.X
+    u = sched.control_at(sched.t)
+    p = sched.model.params
+    err = sched.flyout.get("target_error", {})
+    print(f"peak |alpha| {math.degrees(abs(X[:, 1]).max()):.3f} deg   peak |Xcm rate| "
+          f"{abs(u[:, 0]).max() * 1e3:.3f} mm/s   Xcm {X[:, 5].min() * 100:.3f}..{X[:, 5].max() * 100:.3f} cm")
+    print(f"peak |pump| {abs(pump_rate_ccps_from_UW(u[:, 1], p)).max():.1f} cc/s   "
+          f"V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
+    if err:
+        print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
+              f"alpha {math.degrees(err['alpha']):+.2e} deg, theta {math.degrees(err['theta']):+.2e} deg, "
+              f"q {math.degrees(err['q']):+.2e} deg/s, W {err['W']:+.2e} N, Xcm {err['Xcm'] * 1e3:+.2e} mm")

@@ -1,0 +1,226 @@
+"""The rigid-body pull-up with added mass (report section 5): BCs, optimum, fly-out, models, baseline, CLI."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from glidermpc.cli import main
+from glidermpc.params import SLOCUM_REPORT
+from glidermpc.pullup import report_problem, solve_pullup
+from glidermpc.rigid_pullup import REPORT_RU, fixed_shift_baseline, free_pump_ru, rigid_body_problem
+from glidermpc.steady import TABLE1
+
+
+@pytest.fixture(scope="module")
+def report():
+    return solve_pullup(rigid_body_problem())
+
+
+@pytest.fixture(scope="module")
+def equal():
+    return solve_pullup(rigid_body_problem(equal_mass=True))
+
+
+def test_steady_end_states_reproduce_table1_v_alpha_xcm_and_are_steady():
+    prob = rigid_body_problem()
+    model = prob.model
+    for x, side in ((prob.x0, "initial"), (prob.xf, "final")):
+        t1 = TABLE1[side]
+        assert x[0] == pytest.approx(t1["V"], abs=1e-12)
+        assert x[1] == pytest.approx(t1["alpha"], abs=1e-12)
+        assert x[5] * 100 == pytest.approx(t1["Xcm"] * 100, abs=0.05)   # printed to 0.1 cm
+        assert x[3] == 0.0
+        # a steady glide: every derivative zero with the actuators still
+        assert np.abs(model.f(x, [0.0, 0.0])).max() < 1e-12
+    # theta and W are the model's steady glide, not Table 1's rounded 3-state values (MODEL.md)
+    assert math.degrees(prob.x0[2]) == pytest.approx(-8.132, abs=1e-3)
+    assert prob.x0[4] == pytest.approx(6.334, abs=1e-3)
+    assert prob.xf == pytest.approx(prob.x0 * np.array([1, -1, -1, 1, -1, -1]))
+    eq = rigid_body_problem(equal_mass=True)
+    assert eq.x0[5] * 100 == pytest.approx(0.702, abs=1e-3)
+
+
+def test_table1_option_is_table1_as_printed():
+    prob = rigid_body_problem(table1=True)
+    names = prob.model.state_names
+    assert prob.x0 == pytest.approx([TABLE1["initial"][n] for n in names], abs=0)
+    assert prob.xf == pytest.approx([TABLE1["final"][n] for n in names], abs=0)
+    assert math.degrees(prob.x0[2]) == pytest.approx(-8.4) and prob.x0[4] == 6.18
+    # the printed point is not quite steady: dalpha/dt about -0.1 deg/s
+    assert math.degrees(prob.model.f(prob.x0, [0.0, 0.0])[1]) == pytest.approx(-0.1, abs=0.05)
+    assert prob.fixed_controls[1] == pytest.approx(-2 * 6.18 / 60)
+
+
+def test_pump_is_fixed_at_the_report_rate_and_its_cost_is_constant(report):
+    prob = report.problem
+    rate = (prob.xf[4] - prob.x0[4]) / prob.tf
+    assert rate == pytest.approx(-2 * prob.x0[4] / 60)
+    assert np.all(report.U[:, 1] == rate)
+    assert report.cost_fixed == pytest.approx(0.5 * REPORT_RU * rate ** 2 * 60, rel=1e-12)
+    # the same physical pump penalty as the 3-state RU = 100 on U = dWt/dt
+    assert report.cost_fixed == pytest.approx(0.5 * 100 * (rate / 50.0) ** 2 * 60, rel=1e-12)
+
+
+def test_optimum_flies_out_to_the_steady_climb(report):
+    assert report.status == "converged", report.message
+    err = report.flyout["target_error"]
+    assert report.flyout["rtol"] == 1e-10
+    assert abs(err["V"]) < 2e-3
+    assert abs(math.degrees(err["alpha"])) < 0.1
+    assert abs(math.degrees(err["theta"])) < 0.1
+    assert abs(math.degrees(err["q"])) < 0.05
+    assert abs(err["Xcm"]) < 0.05e-3
+    X = report.X
+    # physics: the battery moves beyond the final trim to pitch up, alpha stays below stall
+    assert X[:, 5].min() < report.problem.xf[5]
+    assert np.degrees(np.abs(X[:, 1])).max() < 8.0
+
+
+def test_cost_converges_under_grid_refinement():
+    # measured: N = 25..400 gives observed orders 1.6, 2.7, 3.6 (pre-asymptotic, tending to RK4's 4)
+    costs = [solve_pullup(rigid_body_problem(N=n), fly_out=False).cost for n in (50, 100, 200)]
+    d = np.abs(np.diff(costs))
+    assert d[1] < d[0] / 4, costs
+    order = math.log2(d[0] / d[1])
+    assert order > 2.0, (costs, order)
+
+
+def _fly_both(sched):
+    """Fly the rigid body's controls and, alongside, the 3-state model with the rigid body's
+    alpha(t) and U = UW / m: one solve_ivp over the 9 states, rtol 1e-10."""
+    from scipy.integrate import solve_ivp
+
+    from glidermpc.models import PointMassModel
+
+    rb = sched.model
+    pm = PointMassModel(rb.params)
+    m = rb.params.m
+    u_of_t = sched.control_function()
+    x0 = sched.problem.x0
+
+    def rhs(t, y):
+        x, z = y[:6], y[6:]
+        u = np.asarray(u_of_t(t), float)
+        fr = rb.evaluate(x[None], u[None], False)[0][0]
+        fp = pm.evaluate(z[None], np.array([[x[1], u[1] / m]]), False)[0][0]
+        return np.concatenate([fr, fp])
+
+    y0 = np.concatenate([x0, [x0[0], x0[2] - x0[1], x0[4] / m]])
+    sol = solve_ivp(rhs, (0.0, sched.problem.tf), y0, method="DOP853", rtol=1e-10, atol=1e-12,
+                    t_eval=sched.t, max_step=sched.t[1] - sched.t[0])
+    assert sol.status == 0
+    return sol.y[:6].T, sol.y[6:].T
+
+
+def test_equal_mass_alpha_history_through_the_3_state_model_reproduces_v_and_gamma(equal, report):
+    assert equal.status == "converged", equal.message
+    Xr, Z = _fly_both(equal)
+    assert np.abs(Z[:, 0] - Xr[:, 0]).max() < 1e-6                       # V, m/s
+    assert np.abs(Z[:, 1] - (Xr[:, 2] - Xr[:, 1])).max() < 1e-6          # gamma = theta - alpha
+    assert np.abs(Z[:, 2] * 50.0 - Xr[:, 4]).max() < 1e-9                # W = m Wt
+    # the check can fail: with added mass the translational equations differ measurably
+    Xa, Za = _fly_both(report)
+    assert np.abs(Za[:, 0] - Xa[:, 0]).max() > 1e-2
+
+
+def test_baseline_ends_off_the_target_and_the_optimum_does_not(report):
+    prob = report.problem
+    for window in (10.0, 30.0):
+        b = fixed_shift_baseline(prob, window)
+        e = b.terminal_error
+        assert abs(e["V"]) > 0.05                           # > 5 cm/s slow
+        assert abs(math.degrees(e["alpha"])) > 1.0
+        assert abs(e["Xcm"]) < 1e-12 and abs(e["W"]) < 1e-9  # the actuators reach their final values
+        t0, t1 = b.window_times
+        assert (t0, t1) == pytest.approx((30 - window / 2, 30 + window / 2))
+        inside = (b.t > t0) & (b.t < t1)
+        assert np.all(np.diff(b.X[inside, 5]) < 0) and np.all(b.X[b.t <= t0, 5] == prob.x0[5])
+    err = report.flyout["target_error"]
+    assert abs(err["V"]) < 1e-4 and abs(math.degrees(err["alpha"])) < 1e-3
+    # the shorter the shift, the larger the alpha excursion (report section 5)
+    fast, slow = fixed_shift_baseline(prob, 2.0), fixed_shift_baseline(prob, 30.0)
+    assert fast.X[:, 1].max() > slow.X[:, 1].max() + math.radians(1.0)
+
+
+def test_free_pump_uses_the_pump_and_a_balanced_weight():
+    prob = rigid_body_problem(free_pump=True)
+    assert prob.fixed_controls == {}
+    assert prob.R[1] == pytest.approx(free_pump_ru(prob.x0, prob.xf, 1.0))
+    assert prob.R[1] == pytest.approx((2 * prob.x0[5] / (2 * prob.x0[4])) ** 2)
+
+
+def test_actuator_bounds_are_respected():
+    # slocum-shallow-like actuators on the report's glide, scaled so that they bind but can be met
+    prob = rigid_body_problem(xcm_rate_max=3.0e-3, alpha_max=math.radians(5.0))
+    s = solve_pullup(prob)
+    assert s.status == "converged", s.message
+    u = s.control_at(s.t)
+    assert np.abs(u[:, 0]).max() <= 3.0e-3 + 1e-12
+    assert np.abs(s.X[:, 1]).max() <= math.radians(5.0) + 1e-9
+    assert np.abs(u[:, 0]).max() > 3.0e-3 - 1e-9 or np.abs(s.X[:, 1]).max() > math.radians(5.0) - 1e-6
+    assert s.cost > solve_pullup(rigid_body_problem(), fly_out=False).cost
+
+
+def test_cli_rigid_body_json_fields_and_units(tmp_path, capsys):
+    j = tmp_path / "r.json"
+    assert main(["pullup", "--model", "rigid-body", "--intervals", "40", "--json", str(j)]) == 0
+    out = capsys.readouterr().out
+    assert "converged" in out and "peak |Xcm rate|" in out and "theta" in out
+    d = json.loads(j.read_text())
+    assert d["model"] == "RigidBodyModel" and d["tf"] == 60.0 and d["N"] == 40
+    assert set(d["states"]) == {"V", "alpha", "theta", "q", "W", "Xcm"} and set(d["controls"]) == {"UX", "UW"}
+    units = d["units"]
+    assert [units[f"states.{n}"] for n in ("V", "alpha", "theta", "q", "W", "Xcm")] == \
+        ["m/s", "rad", "rad", "rad/s", "N", "m"]
+    assert units["controls.UX"] == "m/s" and units["controls.UW"] == "N/s"
+    for key in ("cost", "cost_fixed", "iterations", "strategy", "flyout", "position", "t"):
+        assert key in d
+    assert d["cost_fixed"] > 0 and d["states"]["Xcm"][0] == pytest.approx(0.01289, abs=1e-5)
+    assert d["controls"]["UW"][0] == pytest.approx(-2 * d["states"]["W"][0] / 60)
+
+
+def test_cli_baseline_json(tmp_path, capsys):
+    j = tmp_path / "b.json"
+    assert main(["baseline", "--model", "rigid-body", "--window", "10", "--json", str(j)]) == 0
+    assert "terminal error" in capsys.readouterr().out
+    d = json.loads(j.read_text())
+    assert d["window"] == 10.0 and d["window_start"] == 25.0 and d["units"]["terminal_error.V"] == "m/s"
+    assert set(d["terminal_error"]) == {"V", "alpha", "theta", "q", "W", "Xcm"}
+    assert d["terminal_error"]["V"] < -0.05
+
+
+@pytest.mark.parametrize("argv", [["pullup", "--model", "rigid-body", "--gamma0-deg", "-10"],
+                                  ["pullup", "--free-pump"], ["pullup", "--model", "rigid-body", "--fixed-pump",
+                                                              "--free-pump"],
+                                  ["pullup", "--model", "rigid-body", "--alphaf-deg", "3"],
+                                  ["pullup", "--model", "rigid-body", "--xcm-max-cm", "1"],
+                                  ["baseline", "--window", "90"]])
+def test_cli_rejects_flags_that_do_not_apply(argv, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"tf": 0.0}, "tf"), ({"tf": float("nan")}, "tf"), ({"N": 1}, "N"), ({"r_x": 0.0}, "r_x"),
+    ({"r_u": -1.0}, "r_u"), ({"V": -0.3}, "V"), ({"alpha0": -0.05}, "alpha0"), ({"alphaf": 0.05}, "alphaf"),
+    ({"xcm_bounds": (-0.005, 0.005)}, "xcm_bounds"), ({"xcm_bounds": (0.01, -0.01)}, "xcm_bounds"),
+    ({"alpha_max": math.radians(3.0)}, "alpha_max"), ({"pump_rate_max": 0.1}, "pump_rate_max"),
+    ({"xcm_rate_max": 0.0}, "xcm_rate_max"), ({"w_bounds": (-5.0, 5.0)}, "w_bounds"),
+    ({"free_pump": True, "r_u": 0.0}, "r_u")])
+def test_bad_arguments_raise_naming_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        rigid_body_problem(**kwargs)
+
+
+def test_bad_baseline_and_types_raise():
+    prob = rigid_body_problem(N=10)
+    for window in (0.0, -1.0, 61.0, float("inf")):
+        with pytest.raises(ValueError, match="window"):
+            fixed_shift_baseline(prob, window)
+    with pytest.raises(TypeError, match="problem"):
+        fixed_shift_baseline(report_problem(N=10), 10.0)
+    with pytest.raises(TypeError, match="params"):
+        rigid_body_problem(params="slocum")
+    with pytest.raises(ValueError, match="strategy"):
+        solve_pullup(prob, strategy="dive-then-climb")

@@ -162,6 +162,26 @@ def test_actuator_bounds_are_respected():
     assert s.cost > solve_pullup(rigid_body_problem(), fly_out=False).cost
 
 
+def test_slocum_shallow_actuators_free_pump_converges_within_its_limits():
+    # sim/scenarios/slocum-shallow.toml: Zcm 8 mm, V 0.40 m/s, Xcm within +-4.57 mm at <= 0.686 mm/s,
+    # pump <= 40 cc/s (0.40 N/s), +-230 cc (about +-2.32 N). With the pump held at its constant rate
+    # these limits cannot be met (SCP says infeasible, least violation about 4 cm/s in V near tf);
+    # with the pump free the optimum stays inside them.
+    w_max = 230e-6 * SLOCUM_REPORT.rho * SLOCUM_REPORT.g
+    prob = rigid_body_problem(params=SLOCUM_REPORT.replace(Zcm=0.008), V=0.40, free_pump=True,
+                              xcm_bounds=(-4.57e-3, 4.57e-3), xcm_rate_max=0.686e-3, pump_rate_max=0.40,
+                              w_bounds=(-w_max, w_max))
+    s = solve_pullup(prob, strategy="straight")
+    assert s.status == "converged", s.message
+    u = s.control_at(s.t)
+    assert np.abs(s.X[:, 5]).max() <= 4.57e-3 + 1e-12 and np.abs(u[:, 0]).max() <= 0.686e-3 + 1e-12
+    assert np.abs(u[:, 1]).max() <= 0.40 + 1e-12 and np.abs(s.X[:, 4]).max() <= w_max + 1e-9
+    err = s.flyout["target_error"]
+    assert abs(err["V"]) < 2e-3 and abs(math.degrees(err["theta"])) < 0.1 and abs(err["Xcm"]) < 0.05e-3
+    # the pump does the work: it overshoots the final net weight, so the battery is left slack
+    assert s.X[:, 4].min() < prob.xf[4] - 0.1
+
+
 def test_cli_rigid_body_json_fields_and_units(tmp_path, capsys):
     j = tmp_path / "r.json"
     assert main(["pullup", "--model", "rigid-body", "--intervals", "40", "--json", str(j)]) == 0

@@ -12,7 +12,9 @@ The first step of each (set-up) is left out of the times.
 
 Reported per horizon: the RTI step's median and p95, split into the MPC's own timers
 (``linearise``, ``assemble``, ``solve``) and the rest of the Python step (overhead); the
-converged MPC's median; IPOPT's warm median and p95, and the ratio IPOPT / MPC RTI.
+converged MPC's median; IPOPT's warm median and p95, and the ratio IPOPT / MPC RTI. These are
+wall times (the MPC's own ``stats``); on a shared machine the process-time medians printed below
+the table, measured around each step call, are the steadier comparison.
 
 The peer, when CasADi is installed (``pip install '.[bench]'``), is the same horizon problem
 written independently: the rigid-body equations of MODEL.md in CasADi symbolics (checked
@@ -112,30 +114,36 @@ def closed_loop(problem, schedule, settings, steps, followers=(), seed=1, profil
     Returns
     -------
     tuple
-        The MPC, its plans, and each follower's plans.
+        The MPC, its plans, each follower's plans, and the process (CPU) time of every step
+        [s], the MPC's first and then each follower's, shape ``(steps, 1 + len(followers))``.
     """
     model = problem.model
     rng = np.random.default_rng(seed)
     mpc = MPC(problem, schedule, settings)
     x = problem.x0.copy()
-    plans, others = [], [[] for _ in followers]
+    plans, others, cpu = [], [[] for _ in followers], []
     substeps = int(round(settings.cycle / PLANT_STEP))
     for k in range(steps):
         t = k * settings.cycle
         x_hat = x + ESTIMATE_ERROR * model.x_scale * rng.standard_normal(model.n_x)
         if profiler is not None:
             profiler.enable()
+        c0 = time.process_time()
         u = mpc.step(t, x_hat)
+        row = [time.process_time() - c0]
         if profiler is not None:
             profiler.disable()
         if on_step is not None:
             on_step(mpc)
         plans.append((mpc.plan[1].copy(), mpc.plan[2].copy()))
         for follower, out in zip(followers, others):
+            c0 = time.process_time()
             out.append(follower.step(t, x_hat))
+            row.append(time.process_time() - c0)
+        cpu.append(row)
         x = rk4_interval(model, x[None], u[None], u[None], np.array([settings.cycle]), substeps,
                          foh=False, sensitivities=False)[0][0]
-    return mpc, plans, others
+    return mpc, plans, others, np.array(cpu)
 
 
 # -- the peer ----------------------------------------------------------------------------------
@@ -326,7 +334,8 @@ def bench_horizon(problem, schedule, H, steps, peer=True):
     if peer:
         ipopt = IpoptPeer(problem, schedule, rti_settings)
         followers.append(ipopt)
-    rti, rti_plans, others = closed_loop(problem, schedule, rti_settings, steps, followers)
+    rti, rti_plans, others, cpu = closed_loop(problem, schedule, rti_settings, steps, followers)
+    cpu_ms = np.median(cpu[1:], axis=0) * 1e3
     conv_plans = others[0]
     st, cst = rti.stats, conv.mpc.stats
     step_t = np.asarray(st["step_time_s"][1:])
@@ -339,7 +348,7 @@ def bench_horizon(problem, schedule, H, steps, peer=True):
            "overhead": percentiles(overhead)[0], "share": share, "conv": percentiles(cst["step_time_s"][1:]),
            "conv_iterations": statistics.median(cst["iterations"][1:]),
            "conv_status": sorted(set(cst["status"])), "fallbacks": st["fallbacks"] + cst["fallbacks"],
-           "rti_vs_conv": plan_difference(model, rti_plans, conv_plans)}
+           "rti_vs_conv": plan_difference(model, rti_plans, conv_plans), "cpu": cpu_ms}
     if peer:
         ip_plans = others[1]
         out.update(ipopt=percentiles(ipopt.times[1:]), ipopt_build=ipopt.build_s, nlp_size=ipopt.nlp_size,
@@ -364,7 +373,7 @@ def profile(problem, schedule, H, steps):
             c = c.counters
             work.append((c.qp_iterations, c.corrections, c.accepted))
 
-    mpc, _, _ = closed_loop(problem, schedule, MPCSettings(horizon=H), steps, profiler=pr, on_step=count)
+    mpc = closed_loop(problem, schedule, MPCSettings(horizon=H), steps, profiler=pr, on_step=count)[0]
     t = np.asarray(mpc.stats["step_time_s"])
     print(f"\ncProfile of {steps} RTI steps at H = {H} (the MPC's step only; median step "
           f"{np.median(t) * 1e3:.2f} ms under the profiler)")
@@ -428,6 +437,13 @@ def main(steps=20, horizons=(20, 40, 80), profile_horizon=None):
         sh = r["share"]
         print(f"  H = {r['H']:3d}: share of the summed RTI step time: linearise {sh['linearise']:.0f}%, "
               f"assemble {sh['assemble']:.0f}%, QP {sh['solve']:.0f}%, other {sh['other']:.0f}%")
+    print("CPU (process) time medians, less sensitive to other processes than wall time [ms]:")
+    for r in rows:
+        c = r["cpu"]
+        line = f"  H = {r['H']:3d}: RTI {c[0]:.2f}, converged {c[1]:.1f}"
+        if peer:
+            line += f", IPOPT {c[2]:.2f}, IPOPT/RTI {c[2] / c[0]:.2f}"
+        print(line)
     print("\nagreement over all steps (states / controls: max |difference| / model scale):")
     for r in rows:
         dx, du, du0 = r["rti_vs_conv"]

@@ -11,10 +11,10 @@
 * :mod:`.compare` -- every method side by side (:func:`compare_methods`, ``glidermpc verify``),
   and :mod:`.figure` its report-style figure 7.
 
-The solvers and the certificate are for the point-mass model; :func:`scp_costates` works for
+The solvers are for the point-mass model; the certificate and :func:`scp_costates` work for
 any model. Imports scipy lazily where used.
 """
-from .certificate import DEFAULT_THRESHOLDS, Certificate, certify, estimate_costates
+from .certificate import DEFAULT_THRESHOLDS, Certificate, certify, certify_schedule, estimate_costates
 from .compare import METHODS, compare_methods
 from .costates import scp_costates
 from .direct_shooting import solve_direct_shooting
@@ -22,4 +22,4 @@ from .indirect import VerifyResult, control_law, solve_indirect_bvp, solve_indir
 
 __all__ = ["VerifyResult", "solve_indirect_bvp", "solve_indirect_shooting", "control_law",
            "solve_direct_shooting", "certify", "estimate_costates", "Certificate",
-           "DEFAULT_THRESHOLDS", "scp_costates", "compare_methods", "METHODS"]
+           "DEFAULT_THRESHOLDS", "scp_costates", "compare_methods", "METHODS", "certify_schedule"]

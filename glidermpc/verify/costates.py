@@ -14,7 +14,10 @@ The chain of scalings, from the QP back to Pontryagin's lam(t):
   R u + B' mu = 0 = dH/du with H = L + lam' f. So mu_k = +lam(t_k+1): no sign change and no
   per-interval factor (the defect already integrates over its interval). lam(t_0), whose
   multiplier is that of the fixed initial state, is one more adjoint step,
-  lam(t_0) = (dF_0/dx_0)' mu_0;
+  lam(t_0) = (dF_0/dx_0)' mu_0. A state cost 1/2 (x - x_track)' Q (x - x_track) (trapezoid
+  weights) adds (h_k-1 + h_k)/2 Q (x_k - x_track) to that node's adjoint step; matching the
+  continuous adjoint interval by interval gives lam(t_k) = mu_k-1 - h_k-1/2 Q (x_k - x_track_k)
+  for k >= 1 and lam(t_0) = (dF_0/dx_0)' mu_0 + h_0/2 Q (x_0 - x_track_0);
 * LGL collocation (:mod:`glidermpc.collocation`): the defects are quadrature-weighted,
   c_i = omega_i f(x_i, u_i) - (G X)_i, so mu_i = +lam(t_i) at every node directly.
 
@@ -60,8 +63,18 @@ def scp_costates(schedule):
     if kind == "multiple_shooting":
         if mu.shape != (disc.N, nx):
             raise ValueError(f"schedule.costates must have shape {(disc.N, nx)}, got {mu.shape}")
-        _, Ax, _, _ = disc.propagate(schedule.X, schedule.U, sensitivities=True)
-        lam0 = Ax[0].T @ mu[0]
-        return np.asarray(disc.t, float).copy(), np.vstack([lam0, mu])
+        X = np.asarray(schedule.X, float)
+        _, Ax, _, _ = disc.propagate(X, schedule.U, sensitivities=True)
+        lam = np.vstack([Ax[0].T @ mu[0], mu])
+        prob = disc.problem
+        if np.any(prob.Q != 0):
+            # the trapezoid weights of a state cost put the whole (h_k-1 + h_k)/2 Q (x_k - x_track)
+            # into the step from mu_k to mu_k-1; the continuous costate at t_k lies h_k-1/2 of
+            # it back
+            e = prob.Q * (X - prob.x_track)
+            half = 0.5 * disc.h[:, None]
+            lam[1:] -= half * e[1:]
+            lam[0] += half[0] * e[0]
+        return np.asarray(disc.t, float).copy(), lam
     raise ValueError(f"unknown transcription kind {kind!r}: expected 'multiple_shooting' or "
                      "'lgl_pseudospectral'")

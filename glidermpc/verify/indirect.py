@@ -326,7 +326,7 @@ def augmented_rhs(pm: PointMassOCP):
     return F
 
 
-def check_history(tf, t, arrays, t_name="t", min_times=2):
+def check_history(tf, t, arrays, t_name="t", min_times=2, speed_index=0):
     """Validate a time grid from 0 to ``tf`` and the histories sampled on it.
 
     Parameters
@@ -337,11 +337,13 @@ def check_history(tf, t, arrays, t_name="t", min_times=2):
         Times, 1-D, finite, strictly increasing, from 0 to ``tf``.
     arrays : dict
         Name -> ``(array, width)``: each must be finite with shape ``(len(t), width)``. The first
-        one's column 0 is the speed V and must be positive.
+        one's column ``speed_index`` is the speed V and must be positive.
     t_name : str
         Name of ``t`` in error messages.
     min_times : int
         Fewest times accepted.
+    speed_index : int
+        Column of the speed V in the first array.
 
     Returns
     -------
@@ -362,8 +364,8 @@ def check_history(tf, t, arrays, t_name="t", min_times=2):
             raise ValueError(f"{name} must be finite with shape ({t.size}, {width}), got {a.shape}")
         out.append(a)
     first = next(iter(arrays))
-    if np.any(out[1][:, 0] <= 0):
-        raise ValueError(f"{first}[:, 0] (V) must be > 0 m/s")
+    if np.any(out[1][:, speed_index] <= 0):
+        raise ValueError(f"{first}[:, {speed_index}] (V) must be > 0 m/s")
     return out
 
 

@@ -199,13 +199,28 @@ class ClosedLoopResult:
         return evaluate(self)
 
 
+def _scaled_config(scenario, overrides: dict):
+    """:func:`estimator_config` with fields set, or scaled by ``"scale:<f>"`` values."""
+    base = estimator_config(scenario)
+    kw = {}
+    for key, value in overrides.items():
+        if not hasattr(base, key):
+            raise ValueError(f"ekf_overrides: unknown EKFConfig field {key!r}")
+        if isinstance(value, str):
+            if not value.startswith("scale:"):
+                raise ValueError(f"ekf_overrides[{key!r}] must be a number or 'scale:<factor>', got {value!r}")
+            value = getattr(base, key) * float(value[6:])
+        kw[key] = value
+    return estimator_config(scenario, **kw)
+
+
 def _controller_name(controller) -> str:
     return getattr(controller, "name", type(controller).__name__)
 
 
 def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None, estimator: str = "ekf",
                     calm: bool = False, noise: bool | None = None, disturbances: bool | None = None,
-                    delay_cycles: int = 0, dense_step: float = 0.5, ekf_config=None, P0=None,
+                    delay_cycles: int = 0, dense_step: float = 0.5, ekf_config=None, ekf_overrides=None, P0=None,
                     reference=None, record_plans: bool = True, catch_errors: bool = True,
                     dropouts=()) -> ClosedLoopResult:
     """Fly a pull-up closed loop and record it.
@@ -234,6 +249,9 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
         Longest spacing of the dense truth record [s], > 0.
     ekf_config : EKFConfig, optional
         Default :func:`sim.scenario.estimator_config` of the (calmed) scenario.
+    ekf_overrides : dict, optional
+        EKFConfig fields to set on that default (ignored with ``ekf_config``), e.g.
+        ``{"q_bW": ...}``; the value ``"scale:<f>"`` multiplies the default by ``f``.
     P0 : array_like, optional
         Initial covariance diagonal; default :func:`default_P0`.
     reference : object, optional
@@ -302,7 +320,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
     if estimator == "ekf":
         from glidermpc.estimation import GliderEKF
 
-        cfg = ekf_config if ekf_config is not None else estimator_config(sc)
+        cfg = ekf_config if ekf_config is not None else _scaled_config(sc, ekf_overrides or {})
         x0_hat = np.concatenate([sc.boundary_states()[0], [sc.run.z0, 0.0, 0.0]])
         ekf = GliderEKF(sc.model, x0_hat, default_P0(sc) if P0 is None else np.asarray(P0, float), cfg)
 

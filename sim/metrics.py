@@ -175,8 +175,16 @@ def evaluate(result) -> dict:
     fallbacks = int(stats.get("fallbacks", 0) or 0)
     if fallbacks:
         diagnosis.append(f"the MPC fell back to its shifted previous plan {fallbacks} times")
+    if not climb and result.x_hat_aug is not None and len(result.x_hat) == len(result.x_true):
+        e_hat = result.x_hat[-1] - result.x_true[-1]
+        for key, j, f, unit in (("W_N", 4, 1.0, "N"), ("theta_deg", 2, 180 / math.pi, "deg"),
+                                ("alpha_deg", 1, 180 / math.pi, "deg"), ("V_mps", 0, 1.0, "m/s")):
+            if abs(terminal[key]) > tol[key] and abs(e_hat[j] * f) > 0.5 * tol[key]:
+                diagnosis.append(f"at tf the EKF's {key.split('_')[0]} was off by {e_hat[j] * f:+.3g} {unit}: "
+                                 "a controller steering the estimate misses the truth by as much")
     if not climb and not diagnosis:
-        diagnosis.append("no actuator was clipped: the controller did not steer to the climb in time")
+        diagnosis.append("no actuator was clipped or saturated and the estimate was close: the controller "
+                         "did not steer to the climb in time")
 
     return {
         "scenario": sc.name, "controller": result.controller, "seed": result.seed, "estimator": result.estimator,

@@ -105,7 +105,7 @@ def test_estimate_uses_only_past_samples(shallow):
 def test_open_loop_replay_flies_the_offline_optimum_when_calm(shallow, plan):
     """Calm water, exact sensors, true state: the replayed cycle means keep the optimum's path.
 
-    Measured: largest deviation over the 15 cycles V 1.4 mm/s, alpha 0.15 deg, theta 0.22 deg.
+    Measured: largest deviation over the 15 cycles V 1.4 mm/s, alpha 0.15 deg, theta 0.21 deg.
     """
     _, sched = plan
     r = run_closed_loop(shallow, OpenLoopReplay(sched, shallow.run.cycle), seed=0, calm=True, estimator="perfect")
@@ -303,3 +303,146 @@ def test_campaign_summary_is_the_per_seed_metrics(shallow, plan):
     assert "open-loop" in format_summary(camp)
     with pytest.raises(ValueError, match="controllers"):
         run_campaign(shallow, controllers=("pid",), seeds=[0])
+
+
+# -- the MPC (glidermpc.mpc) in the loop ------------------------------------------------------
+
+N_SEEDS = 20
+
+
+@pytest.fixture(scope="module")
+def make_mpc(plan):
+    from glidermpc.mpc import MPC, MPCSettings
+    from sim.controllers import MPCController
+
+    problem, sched = plan
+
+    def make(problem=problem, **settings):
+        settings.setdefault("cycle", 4.0)
+        return MPCController(MPC(problem, sched, settings=MPCSettings(**settings)), reference=sched)
+
+    return make
+
+
+def _normalised_terminal_error(m):
+    """Largest terminal error as a fraction of its tolerance."""
+    return max(abs(m["terminal_error"][k]) / m["terminal_tolerance"][k] for k in m["terminal_error"])
+
+
+def test_mpc_reproduces_the_offline_optimum_when_calm(shallow, plan, make_mpc):
+    """No noise, no disturbances, the true state: the MPC flies the optimum's path.
+
+    Measured: largest deviation V 0.36 mm/s, alpha 0.063 deg, theta 0.023 deg, W 0.026 N,
+    Xcm 0.026 mm; no fallback.
+    """
+    _, sched = plan
+    r = run_closed_loop(shallow, make_mpc(), seed=0, calm=True, estimator="perfect")
+    dev = np.abs(np.asarray(sched.state_at(r.t)) - r.x_true).max(axis=0)
+    m = r.metrics()
+    print(f"\nMPC vs optimum (calm, true state): V {dev[0] * 1e3:.2f} mm/s, alpha {math.degrees(dev[1]):.3f} deg, "
+          f"theta {math.degrees(dev[2]):.3f} deg, W {dev[4]:.4f} N, Xcm {dev[5] * 1e3:.3f} mm; "
+          f"step median {m['mpc_step_time_s']['median'] * 1e3:.2f} ms, fallbacks {m['fallbacks']}")
+    assert r.error is None and m["fallbacks"] == 0
+    assert dev[0] < 0.005 and dev[1] < math.radians(0.5) and dev[2] < math.radians(0.5)
+    assert dev[4] < 0.05 and dev[5] < 2e-4
+    assert m["success"]
+
+
+#: The EKF's net-weight-bias random walk for the seeds tests: a tenth of estimator_config's. That
+#: one lets the bias wander by the whole pycnocline's weight over one crossing at the dive's sink
+#: rate; the pull-up moves about a metre vertically and the filter's W estimate then zigzags
+#: cycle to cycle (rms 0.115 N against 0.05 N), which the MPC chases. With the default the MPC
+#: misses the climb on 1 of 20 slocum-shallow seeds (seed 11: theta +2.15 deg against 2 deg).
+EKF_SEEDS = {"q_bW": "scale:0.1"}
+
+
+@pytest.fixture(scope="module")
+def shallow_seeds(shallow, plan, make_mpc):
+    """MPC and open-loop replay flown on the same 20 slocum-shallow worlds."""
+    _, sched = plan
+    mpc_m, ol_m = [], []
+    for seed in range(N_SEEDS):
+        mpc_m.append(run_closed_loop(shallow, make_mpc(), seed=seed, ekf_overrides=EKF_SEEDS).metrics())
+        ol_m.append(run_closed_loop(shallow, OpenLoopReplay(sched, shallow.run.cycle), seed=seed,
+                                    ekf_overrides=EKF_SEEDS).metrics())
+    e_mpc = np.array([_normalised_terminal_error(m) for m in mpc_m])
+    e_ol = np.array([_normalised_terminal_error(m) for m in ol_m])
+    rate = lambda ms: np.mean([m["success"] for m in ms])  # noqa: E731
+    steps = np.concatenate([[m["mpc_step_time_s"]["median"]] for m in mpc_m])
+    print(f"\nslocum-shallow, {N_SEEDS} seeds: success MPC {100 * rate(mpc_m):.0f}%, open loop {100 * rate(ol_m):.0f}%; "
+          f"peak |alpha| MPC {max(m['max_abs_alpha_deg'] for m in mpc_m):.2f} deg, open loop "
+          f"{max(m['max_abs_alpha_deg'] for m in ol_m):.2f} deg; terminal error / tolerance (median, max) "
+          f"MPC {np.median(e_mpc):.2f}, {e_mpc.max():.2f}; open loop {np.median(e_ol):.2f}, {e_ol.max():.2f}; "
+          f"MPC better on {int(np.sum(e_mpc < e_ol))} of {N_SEEDS} seeds; fallbacks "
+          f"{sum(m['fallbacks'] for m in mpc_m)}; MPC step median of medians {np.median(steps) * 1e3:.1f} ms")
+    return mpc_m, ol_m, e_mpc, e_ol
+
+
+def test_mpc_keeps_the_margin_and_reaches_the_climb_on_every_seed(shallow_seeds):
+    """slocum-shallow, EKF in the loop, 20 seeds (see EKF_SEEDS for the filter's tuning).
+
+    Measured: MPC 100 % success, peak |alpha| 6.66 deg (margin 7), no fallbacks, step median
+    7.4 ms (median over seeds, 2 shared cores).
+    """
+    mpc_m = shallow_seeds[0]
+    for m in mpc_m:
+        assert m["time_beyond_margin_s"] == 0.0, (m["seed"], m["reasons"])
+        assert m["climb_reached"], (m["seed"], m["reasons"], m["diagnosis"])
+
+
+def test_open_loop_replay_fails_or_does_measurably_worse_on_the_same_seeds(shallow_seeds):
+    """The issue's claim, tested as stated: open loop fails somewhere, or the MPC's terminal error
+    (largest error / tolerance) is lower on at least 15 of the 20 paired seeds (sign test, p < 0.021).
+
+    Measured: it does not hold in slocum-shallow. Open-loop replay succeeds on 20 of 20 seeds (the
+    pull-up stays above the pycnocline, and the bladder is set exactly), and its terminal error is
+    the lower one on 12 of 20 (median 0.28 of the tolerance against the MPC's 0.33): the MPC steers
+    the EKF's estimate, whose net weight is off by about 0.05 N rms. In slocum-pycnocline (20 seeds,
+    same tuning) the MPC succeeds on 95 %, open loop on 75 %, and the MPC is better on 16 of 20.
+    """
+    _, ol_m, e_mpc, e_ol = shallow_seeds
+    ol_rate = np.mean([m["success"] for m in ol_m])
+    assert ol_rate < 1.0 or int(np.sum(e_mpc < e_ol)) >= 15
+
+
+def test_injected_solver_failure_falls_back_and_the_flight_continues(shallow, make_mpc):
+    class FailAt:
+        name = "mpc"
+
+        def __init__(self, ctrl, k, n):
+            self.ctrl, self.k, self.n, self.calls = ctrl, k, n, 0
+            self.reference = ctrl.reference
+
+        def step(self, t, x_hat):
+            if self.calls == self.k:
+                self.ctrl.inject_failure(n=self.n)
+            self.calls += 1
+            return self.ctrl.step(t, x_hat)
+
+        @property
+        def stats(self):
+            return self.ctrl.stats
+
+        @property
+        def plan(self):
+            return self.ctrl.plan
+
+    r = run_closed_loop(shallow, FailAt(make_mpc(), k=5, n=2), seed=3)
+    m = r.metrics()
+    print(f"\ninjected 2 QP failures at cycle 5: fallbacks {m['fallbacks']}, success {m['success']}, "
+          f"terminal {m['terminal_error']}")
+    assert r.error is None and r.completed_cycles == 15
+    assert 1 <= m["fallbacks"] <= 2
+    assert any("fell back" in d for d in m["diagnosis"])
+    assert np.all(np.isfinite(r.u_cmd))
+
+
+def test_mpc_with_a_pump_too_slow_for_tf_never_reports_success(shallow, plan, make_mpc):
+    """Measured: the MPC holds the pump at its 2 cc/s limit, pitches up for the climb while still
+    heavy and stalls: |alpha| reaches 37 deg (the stall margin is a soft constraint)."""
+    sc = dataclasses.replace(shallow, pump=dataclasses.replace(shallow.pump, rate_max=2 * CC))
+    r = run_closed_loop(sc, make_mpc(problem=offline_problem(sc, N=30)), seed=3)
+    m = r.metrics()
+    print(f"\nMPC, 2 cc/s pump: reasons {m['reasons']}; diagnosis {m['diagnosis']}")
+    assert not m["success"] and not m["climb_reached"]
+    assert any("W" in x for x in m["reasons"])

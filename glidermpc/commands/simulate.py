@@ -5,7 +5,7 @@ import json
 import math
 import sys
 
-from ._args import intervals
+from ._args import intervals, positive
 
 __all__ = ["register", "run", "result_json"]
 
@@ -56,6 +56,8 @@ def register(sub):
     p.add_argument("--calm", action="store_true", help="switch sensor noise and ocean disturbances off")
     p.add_argument("--delay-cycles", type=_delay, default=0,
                    help="cycles before a computed command acts (default 0: from the instant it is computed)")
+    p.add_argument("--ekf-q-bw-scale", type=positive("--ekf-q-bw-scale"), default=1.0,
+                   help="scale the EKF's net-weight-bias random walk (default 1: sim.scenario.estimator_config's)")
     p.add_argument("--json", metavar="PATH", help="write the metrics (and the run's time series) as JSON")
     p.add_argument("--plot", metavar="PATH", help="write the figure (PNG)")
     p.set_defaults(run=run)
@@ -156,7 +158,8 @@ def run(args) -> int:
         print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)")
     ctrl = make_controller(args.controller, scenario, schedule=schedule, problem=problem)
     result = run_closed_loop(scenario, ctrl, seed=args.seed, estimator="perfect" if args.perfect_estimate else "ekf",
-                             calm=args.calm, delay_cycles=args.delay_cycles, reference=schedule)
+                             calm=args.calm, delay_cycles=args.delay_cycles, reference=schedule,
+                             ekf_overrides={"q_bW": f"scale:{args.ekf_q_bw_scale!r}"})
     metrics = result.metrics()
     print(summary_table(metrics))
     if args.json:

@@ -95,6 +95,7 @@ def plot_closed_loop(path, result, metrics=None, max_plans: int = 40):
         if j == 5:
             for x in (sc.battery.travel_min, sc.battery.travel_max):
                 ax.axhline((sc.run.xcm_trim + ratio * x) * 1e3, color="tab:red", lw=0.8, ls=":")
+        ax.set_xlim(0.0, 1.1 * float(result.t[-1]))      # plans reach beyond tf; the run is what counts
         ax.set_title(f"{title} [{unit}]", fontsize=10)
         ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)

@@ -1,6 +1,10 @@
 """The three controllers over 50 seeds in slocum-shallow: success rates, peak alpha, terminal errors.
 
-    python examples/controller_comparison.py [OUTDIR] [N_SEEDS]
+    python examples/controller_comparison.py [OUTDIR] [N_SEEDS] [SCENARIO] [Q_BW_SCALE]
+
+SCENARIO defaults to slocum-shallow (slocum-pycnocline inflects just above a sharp pycnocline);
+Q_BW_SCALE scales the EKF's net-weight-bias random walk (default 1, the scenario's
+estimator_config; 0.1 is what tests/test_closed_loop.py flies the MPC seeds with).
 
 Every seed is its own ocean (internal waves, turbulence) and sensor noise, the same for all
 three controllers (a paired comparison): the MPC on the EKF, the offline optimum replayed open
@@ -17,23 +21,25 @@ from sim.figures import plot_comparison
 from sim.scenario import load_scenario
 
 
-def main(outdir="figures", n_seeds=50):
+def main(outdir="figures", n_seeds=50, scenario="slocum-shallow", q_bw_scale=1.0):
     out = pathlib.Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
-    sc = load_scenario("slocum-shallow")
+    sc = load_scenario(scenario)
     names = list(CONTROLLERS)
     try:
         import glidermpc.mpc  # noqa: F401
     except ImportError:
         print("glidermpc.mpc is not available: comparing the two baselines only")
         names.remove("mpc")
-    camp = run_campaign(sc, controllers=names, seeds=range(int(n_seeds)), progress=True)
+    camp = run_campaign(sc, controllers=names, seeds=range(int(n_seeds)), progress=True,
+                        ekf_overrides={"q_bW": f"scale:{float(q_bw_scale)!r}"})
     print(format_summary(camp))
-    fig = out / "controller_comparison.png"
+    stem = f"controller_comparison_{sc.name}"
+    fig = out / f"{stem}.png"
     plot_comparison(fig, camp["summary"], camp["per_run"],
-                    title=f"slocum-shallow, {n_seeds} seeds: " + ", ".join(
+                    title=f"{sc.name}, {n_seeds} seeds, EKF q_bW x{float(q_bw_scale):g}: " + ", ".join(
                         f"{n} {100 * camp['summary'][n]['success_rate']:.0f}% success" for n in names))
-    (out / "controller_comparison.json").write_text(json.dumps(
+    (out / f"{stem}.json").write_text(json.dumps(
         {"summary": camp["summary"], "seeds": camp["seeds"]}, indent=1, default=float))
     print(f"wrote {fig}")
 

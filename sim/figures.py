@@ -190,7 +190,9 @@ def plot_comparison(path, summaries: dict, per_run: dict, title: str = ""):
     fig, axes = plt.subplots(2, 3, figsize=(14, 8))
     ax = axes[0, 0]
     rates = [100 * summaries[n]["success_rate"] for n in names]
-    ax.bar(names, rates, color=["tab:green", "tab:blue", "tab:orange"][:len(names)])
+    palette = ["tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:gray"]
+    colours = [palette[i % len(palette)] for i in range(len(names))]
+    ax.bar(names, rates, color=colours)
     for i, r in enumerate(rates):
         ax.text(i, r + 1, f"{r:.0f}%", ha="center")
     ax.set_ylim(0, 110)
@@ -209,7 +211,7 @@ def plot_comparison(path, summaries: dict, per_run: dict, title: str = ""):
         ax.set_xticks(range(1, len(names) + 1), names)
         for i, d in enumerate(data):
             ax.plot(np.full(len(d), i + 1) + np.random.default_rng(i).uniform(-0.15, 0.15, len(d)), d, ".",
-                    alpha=0.5, ms=4)
+                    alpha=0.5, ms=4, color=colours[i])
         if per_run[names[0]]:
             r0 = per_run[names[0]][0]
             lim = r0["alpha_margin_deg"] if key == "max_abs_alpha_deg" else r0["terminal_tolerance"][key[1]]

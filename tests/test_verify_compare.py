@@ -3,7 +3,7 @@ certificate; and ``glidermpc verify``.
 
 Each case runs SCP (multiple shooting, 100 intervals, foh), the indirect BVP (solve_bvp), indirect
 shooting (root over solve_ivp), POST-like direct shooting (100 piecewise-constant intervals) and
-SCP on LGL collocation (101 nodes in 4 segments of degree 25) once, in a module fixture.
+SCP on LGL collocation (101 nodes in 10 segments of degree 10) once, in a module fixture.
 """
 import json
 import math
@@ -124,6 +124,15 @@ def test_verify_command_writes_json_and_figure(tmp_path, capsys):
     assert data["certificate"]["passed"] is True
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_verify_command_global_lgl_polynomial(tmp_path, capsys):
+    j = tmp_path / "g.json"
+    assert main(["verify", "--intervals", "30", "--lgl-segments", "1", "--json", str(j), "--no-trajectories"]) == 0
+    e = json.loads(j.read_text())["methods"]["pseudospectral"]
+    assert e["nodes"] == 31 and e["segments"] == 1 and "trajectory" not in e
+    assert "31 LGL nodes in 1 segment" in capsys.readouterr().out
+    assert main(["verify", "--intervals", "30", "--lgl-nodes", "31", "--lgl-segments", "4"]) == 2   # 4 does not divide 30
 
 
 def test_a_failing_method_is_reported_not_raised(monkeypatch, capsys):

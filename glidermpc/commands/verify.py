@@ -8,6 +8,25 @@ from ._args import add_point_mass_problem_flags, intervals, point_mass_problem
 __all__ = ["register", "run"]
 
 
+def intervals_or_one(text):
+    """An argparse type for ``--lgl-segments``: an integer >= 1.
+
+    Parameters
+    ----------
+    text : str
+        The flag's text.
+    """
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--lgl-segments must be an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"--lgl-segments must be an integer >= 1, got {v}")
+    return v
+
+
 def register(sub):
     """Add the ``verify`` parser.
 
@@ -21,6 +40,10 @@ def register(sub):
     add_point_mass_problem_flags(p)
     p.add_argument("--strategy", default="auto", help="SCP initial guess: auto, dive-then-climb, straight, multistart")
     p.add_argument("--max-iterations", type=intervals, default=100, help="SCP iteration limit (default 100)")
+    p.add_argument("--lgl-nodes", type=intervals, default=None,
+                   help="pseudospectral nodes (default intervals + 1, rounded to whole segments)")
+    p.add_argument("--lgl-segments", type=intervals_or_one, default=None,
+                   help="pseudospectral segments (default about one per 10 nodes; 1 = one global polynomial)")
     p.add_argument("--json", metavar="PATH", help="write the comparison and the certificate as JSON")
     p.add_argument("--plot", metavar="PATH", help="write the report's figure 7 (PNG): V, gamma, net mass, "
                                                   "alpha, theta against t, one line per method")
@@ -41,14 +64,26 @@ def run(args) -> int:
     from ..pullup import STRATEGIES
     from ..schedule import atomic_write_text
     from ..scp import SCPSettings
-    from ..verify.compare import compare_methods, format_table, to_jsonable
+    from ..verify.compare import compare_methods, default_lgl, format_table, to_jsonable
 
     if args.strategy not in STRATEGIES:
         raise ValueError(f"--strategy must be one of {sorted(STRATEGIES)}, got {args.strategy!r}")
     problem = point_mass_problem(args)
-    result = compare_methods(problem, solver=args.solver, strategy=args.strategy,
+    lgl = default_lgl(problem.N)
+    if args.lgl_nodes is not None or args.lgl_segments is not None:
+        from ..collocation import LGLCollocation
+
+        n = args.lgl_nodes if args.lgl_nodes is not None else lgl.n_nodes
+        k = args.lgl_segments if args.lgl_segments is not None else 1
+        if args.lgl_nodes is None:                   # keep the node count near intervals + 1
+            n = k * max(2, -(-problem.N // k)) + 1
+        if (n - 1) % k:
+            raise ValueError(f"--lgl-segments ({k}) must divide --lgl-nodes - 1 ({n - 1})")
+        lgl = LGLCollocation(n_nodes=n, segments=k)
+    result = compare_methods(problem, solver=args.solver, strategy=args.strategy, lgl=lgl,
                              settings=SCPSettings(max_iterations=args.max_iterations))
-    print(f"problem     {problem.name}, {problem.N} intervals")
+    print(f"problem     {problem.name}, {problem.N} intervals; pseudospectral {lgl.n_nodes} LGL nodes "
+          f"in {lgl.segments} segment{'s' if lgl.segments > 1 else ''}")
     print(format_table(result))
     if args.json:
         atomic_write_text(args.json, json.dumps(to_jsonable(result, trajectories=not args.no_trajectories),

@@ -34,15 +34,17 @@ __all__ = ["METHODS", "compare_methods", "default_lgl", "default_lgl_settings", 
 #: The methods in the order they run and print.
 METHODS = ("scp", "indirect", "indirect_shooting", "direct_shooting", "pseudospectral")
 
-#: LGL segment degree aimed at by :func:`default_lgl` (single global polynomials of ~100
-#: nodes make OSQP's ADMM crawl on the dense, ill-conditioned differentiation matrix).
-LGL_SEGMENT_DEGREE = 25
+#: LGL segment degree aimed at by :func:`default_lgl`. One global polynomial of ~100 nodes
+#: makes OSQP's ADMM crawl on the dense, ill-conditioned differentiation matrix (most QPs go
+#: to Clarabel); ten segments of degree 10 solve the five test cases in 3 s of CPU against
+#: 13 s for four of degree 25, with the same costs to 1e-9.
+LGL_SEGMENT_DEGREE = 10
 
 
 def default_lgl(intervals):
     """The LGL transcription comparable to ``intervals`` multiple-shooting intervals.
 
-    About ``intervals + 1`` nodes, in segments of degree about 25.
+    About ``intervals + 1`` nodes, in segments of degree about 10.
 
     Parameters
     ----------

@@ -174,7 +174,9 @@ class MPC:
         self.model = model
         self.tf = problem.tf
         self.transcription = MultipleShooting("zoh", max_substep=settings.max_substep)
-        self._backend = _Injectable(make_backend(settings.solver))
+        # an RTI step needs far less than the offline 1e-8: 1e-5 (polished) gives the same plans
+        options = {"settings": {"eps_abs": 1e-5, "eps_rel": 1e-5}} if settings.solver == "osqp" else {}
+        self._backend = _Injectable(make_backend(settings.solver, **options))
         self._scp_settings = SCPSettings(max_iterations=settings.iterations or 100)
         self._solver = None
         self._grid_fixed = None

@@ -274,11 +274,15 @@ class SCPSolver:
         self.duals = None
         self._last_virtual = np.inf
         self._defect_at_raise = None
+        self._linearization = None
         self._warm = None
         self._consecutive_failures = 0
         self._t_start = time.perf_counter()
         self.solve_time_s = 0.0
-        self.c = self._defects(self.z)
+        X, U = self.disc.unpack(self.z)
+        with np.errstate(all="ignore"):
+            self.c, jac = self.disc.constraints(X, U, jacobian=True)
+        self._linearization = (self.z, self.c, jac)
         self.merit = self._merit(self.z, self.c)
         if self.settings.verbose:
             print(format_iteration_header())
@@ -320,7 +324,12 @@ class SCPSolver:
         self._warm = None
         self._consecutive_failures = 0
         self._t_start = time.perf_counter()
-        self.c = self._defects(self.z)
+        # the first iteration linearises at this very point: integrate once, with sensitivities
+        X, U = self.disc.unpack(self.z)
+        with np.errstate(all="ignore"):
+            self.c, jac = self.disc.constraints(X, U, jacobian=True)
+        self._linearization = (self.z, self.c, jac)
+        self.counters.linearize_s += time.perf_counter() - self._t_start
         self.merit = self._merit(self.z, self.c)
 
     # -- helpers ------------------------------------------------------------------
@@ -357,7 +366,12 @@ class SCPSolver:
         disc = self.disc
         t0 = time.perf_counter()
         X, U = disc.unpack(self.z)
-        c, jac = disc.constraints(X, U, jacobian=True)
+        cached = self._linearization
+        if cached is not None and cached[0] is self.z:
+            c, jac = cached[1], cached[2]
+        else:
+            c, jac = disc.constraints(X, U, jacobian=True)
+        self._linearization = None
         t1 = time.perf_counter()
         curvature = None
         if self.settings.second_order and self.duals is not None and self._last_virtual <= s.tol_defect:

@@ -228,6 +228,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             best, best_name = s, name
         if ok and strategy != "multistart":
             break
+        if s.status is SCPStatus.INFEASIBLE and strategy != "multistart":
+            # the verdict is the problem's (the penalty could not shrink the defects any more),
+            # not the guess's: another start would only repeat it
+            break
     if best is None:
         raise RuntimeError(f"no initial guess could be built: {attempts}")
     sched = _schedule(best, best_name, attempts)

@@ -446,3 +446,36 @@ def test_mpc_with_a_pump_too_slow_for_tf_never_reports_success(shallow, plan, ma
     print(f"\nMPC, 2 cc/s pump: reasons {m['reasons']}; diagnosis {m['diagnosis']}")
     assert not m["success"] and not m["climb_reached"]
     assert any("W" in x for x in m["reasons"])
+
+
+def test_in_slocum_pycnocline_the_mpc_does_better_than_open_loop():
+    """Inflecting 1.5 m above a sharp pycnocline, 20 seeds, the same worlds, the EKF of EKF_SEEDS.
+
+    The water makes the glider lighter than its bladder says as it sinks; replayed open loop the
+    schedule cannot know it. Measured: success MPC 19 of 20 (seed 2 misses W by 0.303 N against
+    0.3), open loop 15 of 20 (it also leaves the stall margin, peak 8.86 deg); the MPC's terminal
+    error (largest error / tolerance) is the lower on 15 of 20 seeds. Asserted: the MPC succeeds
+    more often, never leaves the margin, and is the better on most seeds.
+    """
+    from glidermpc.mpc import MPC, MPCSettings
+    from sim.controllers import MPCController
+
+    sc = load_scenario("slocum-pycnocline")
+    problem = offline_problem(sc, N=30)
+    sched = offline_schedule(sc, problem=problem)
+    mpc_m, ol_m = [], []
+    for seed in range(N_SEEDS):
+        ctrl = MPCController(MPC(problem, sched, settings=MPCSettings(cycle=sc.run.cycle)), reference=sched)
+        mpc_m.append(run_closed_loop(sc, ctrl, seed=seed, ekf_overrides=EKF_SEEDS).metrics())
+        ol_m.append(run_closed_loop(sc, OpenLoopReplay(sched, sc.run.cycle), seed=seed,
+                                    ekf_overrides=EKF_SEEDS).metrics())
+    e_mpc = np.array([_normalised_terminal_error(m) for m in mpc_m])
+    e_ol = np.array([_normalised_terminal_error(m) for m in ol_m])
+    n_mpc, n_ol = sum(m["success"] for m in mpc_m), sum(m["success"] for m in ol_m)
+    better = int(np.sum(e_mpc < e_ol))
+    print(f"\nslocum-pycnocline, {N_SEEDS} seeds: success MPC {n_mpc}, open loop {n_ol}; peak |alpha| MPC "
+          f"{max(m['max_abs_alpha_deg'] for m in mpc_m):.2f} deg, open loop {max(m['max_abs_alpha_deg'] for m in ol_m):.2f} "
+          f"deg; MPC better on {better}; failed MPC seeds {[m['seed'] for m in mpc_m if not m['success']]}")
+    assert all(m["time_beyond_margin_s"] == 0.0 for m in mpc_m)
+    assert n_mpc > n_ol
+    assert better > N_SEEDS // 2

@@ -94,9 +94,9 @@ def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out
         Default :func:`offline_problem` ``(scenario, **problem_options)``.
     strategy : str
         Initial-guess strategy of :func:`glidermpc.pullup.solve_pullup`. Default
-        ``"straight"``: on slocum-shallow it converges in 18 iterations (about 6 s at N = 60),
-        while ``"auto"`` first spends about 25 s on the mapped point-mass guess, which does
-        not converge there, and then lands on the same answer.
+        ``"straight"``: on slocum-shallow it converges in 8 iterations (0.4 s at N = 60), while
+        ``"auto"`` first tries the mapped point-mass guess, which does not converge there, and
+        lands on the same answer about ten times later.
     fly_out : bool
         Re-integrate the answer with ``solve_ivp`` (slower; stores terminal errors).
     **problem_options

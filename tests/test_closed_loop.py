@@ -382,7 +382,7 @@ def test_mpc_keeps_the_margin_and_reaches_the_climb_on_every_seed(shallow_seeds)
     """slocum-shallow, EKF in the loop, 20 seeds (see EKF_SEEDS for the filter's tuning).
 
     Measured: MPC 100 % success, peak |alpha| 6.66 deg (margin 7), no fallbacks, step median
-    7.4 ms (median over seeds, 2 shared cores).
+    4.4 ms (median over seeds, 2 shared cores).
     """
     mpc_m = shallow_seeds[0]
     for m in mpc_m:

@@ -77,6 +77,9 @@ def test_trajectories_agree(case):
             dev = np.abs(np.interp(tq, tr["t"], tr["x"][:, i]) - np.interp(tq, ind["t"], ind["x"][:, i])).max()
             assert dev < tol, (m, i, dev)
         assert abs(tr["x"][-1, 0] - prob.xf[0]) < 1e-6 and abs(tr["x"][-1, 1] - prob.xf[1]) < 1e-6
+        if name == "tf60_Ra100":
+            # longer tf: steeper dive, higher peak speed than the 30 s pull-up (report figs. 3-4)
+            assert tr["x"][:, 0].max() > 1.8 and tr["x"][:, 1].min() < math.radians(-66.0)
 
 
 def test_scp_dual_costates_match_the_indirect_costates(case):
@@ -151,6 +154,17 @@ def test_a_failing_method_is_reported_not_raised(monkeypatch, capsys):
     assert res["methods"]["indirect"]["status"] == "converged"
     assert main(["verify", "--intervals", "30"]) == 3          # the command reports it and goes on
     assert "integrator exploded" not in capsys.readouterr().err
+
+
+def test_infeasible_request_is_reported_quickly():
+    prob = report_problem(N=30, pump_max=2e-3)          # about 10 cc/s: too slow for 30 s
+    res = compare_methods(prob)
+    m = res["methods"]
+    assert m["scp"]["status"] == "infeasible"
+    assert m["pseudospectral"]["status"] == "infeasible"     # the second transcription agrees
+    for name in ("indirect", "indirect_shooting", "direct_shooting"):
+        assert m[name]["status"] == "skipped" and "infeasible" in m[name]["message"]
+    assert not res["certificate"]["passed"]
 
 
 def test_bad_arguments():

@@ -22,10 +22,11 @@ def smooth_guess(tf, pump_amp, N=100):
     return u
 
 
+# Independent of SCP: direct shooting from a smooth guess, its estimated costates warm-start the
+# BVP. The other cases of the issue (Ralpha = 1, tf = 60 s) run in test_verify_compare.py, with
+# direct shooting started from the SCP controls.
 CASES = {
     "report": (dict(tf=30.0, ralpha=100.0), 0.012),
-    "ralpha1": (dict(tf=30.0, ralpha=1.0), 0.0),
-    "tf60": (dict(tf=60.0, ralpha=100.0), 0.006),
     "constant_pump": (dict(tf=30.0, ralpha=100.0, fixed_controls={1: (XF[2] - X0[2]) / 30.0}), 0.0),
 }
 
@@ -53,10 +54,6 @@ def test_direct_agrees_with_indirect(direct_and_indirect):
     key = (prob.tf, prob.R[0])
     if key in REFERENCE and not prob.fixed_controls:
         assert ds.cost == pytest.approx(REFERENCE[key][0], rel=1e-3)
-    if name == "tf60":
-        # longer tf: steeper dive, higher peak speed than the 30 s pull-up (report figs. 3-4)
-        assert ds.x[:, 0].max() > 1.8
-        assert ds.x[:, 1].min() < math.radians(-66.0)
 
 
 def test_certificate_on_direct_solution(direct_and_indirect):

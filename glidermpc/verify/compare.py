@@ -16,6 +16,8 @@ SCP answer:
   without the engine's second-order term, see :func:`default_lgl_settings`).
 
 and certifies the SCP answer with its dual costates (:func:`glidermpc.verify.certify`).
+When SCP finds the problem infeasible, the methods that would start from its answer are
+skipped (status ``skipped``); the pseudospectral run still gives its own verdict.
 
 Costs are totals, 1/2 ∫ (Ralpha alpha^2 + RU U^2) dt with the fixed controls' constant part
 included (``cost_free`` leaves it out). Deviations are the largest differences from the SCP
@@ -33,6 +35,10 @@ __all__ = ["METHODS", "compare_methods", "default_lgl", "default_lgl_settings", 
 
 #: The methods in the order they run and print.
 METHODS = ("scp", "indirect", "indirect_shooting", "direct_shooting", "pseudospectral")
+
+#: SLSQP iteration limit of the direct-shooting run; the report's cases need 6-45 from the
+#: SCP controls, and a hopeless start should fail in seconds rather than minutes.
+DIRECT_SHOOTING_MAXITER = 150
 
 #: LGL segment degree aimed at by :func:`default_lgl`. One global polynomial of ~100 nodes
 #: makes OSQP's ADMM crawl on the dense, ill-conditioned differentiation matrix (most QPs go
@@ -185,7 +191,8 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
         "indirect": lambda: _from_verify(solve_indirect_bvp(problem, sched.t, sched.X, lam_scp)),
         "indirect_shooting": lambda: _from_verify(solve_indirect_shooting(problem, lam_scp[0])),
         "direct_shooting": lambda: _from_verify(solve_direct_shooting(problem, sched.control_at(sched.t),
-                                                                      estimate_lam=False)),
+                                                                      estimate_lam=False,
+                                                                      maxiter=DIRECT_SHOOTING_MAXITER)),
         "pseudospectral": lambda: _pseudospectral(problem, lgl, solver,
                                                   lgl_settings if lgl_settings is not None
                                                   else default_lgl_settings(settings), strategy),
@@ -197,6 +204,9 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
         t1 = time.perf_counter()
         if name != "pseudospectral" and not usable:
             out[name] = _entry("skipped", "no SCP solution to start from")
+        elif name != "pseudospectral" and sched.status == "infeasible":
+            # nothing to verify: the second transcription still checks the verdict
+            out[name] = _entry("skipped", "SCP found the problem infeasible: " + sched.message)
         elif name in needs_lam and lam_scp is None:
             out[name] = _entry("skipped", "the SCP solution has no dual costates to start from")
         else:
@@ -209,8 +219,13 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
     for entry in out.values():
         entry["deviation"] = _deviation(ref, entry)
     cert = {"passed": False, "lam_source": "scp_duals", "message": "no SCP solution with duals"}
+    c = None
     if usable and lam_scp is not None:
-        c = certify(problem, sched.t, sched.X, sched.control_at(sched.t), lam_scp)
+        try:
+            c = certify(problem, sched.t, sched.X, sched.control_at(sched.t), lam_scp)
+        except Exception as exc:        # noqa: BLE001 -- reported like a failing method
+            cert["message"] = f"{type(exc).__name__}: {exc}"
+    if c is not None:
         cert = {"passed": bool(c.passed), "lam_source": "scp_duals", "failures": list(c.failures),
                 **{k: float(getattr(c, k)) for k in ("stationarity", "bound_sign", "adjoint", "dynamics",
                                                       "boundary", "transversality", "legendre_clebsch_min")},

@@ -1,5 +1,5 @@
-"""All five methods on the issue's cases (report fig. 7): costs, trajectories, SCP-dual costates,
-certificate; and ``glidermpc verify``.
+"""All five methods on the issue's cases (report fig. 7), and on an active pump bound: costs,
+trajectories, SCP-dual costates, certificate; and ``glidermpc verify``.
 
 Each case runs SCP (multiple shooting, 100 intervals, foh), the indirect BVP (solve_bvp), indirect
 shooting (root over solve_ivp), POST-like direct shooting (100 piecewise-constant intervals) and
@@ -22,6 +22,8 @@ CASES = {
     "tf60_Ra100": dict(tf=60.0, r_alpha=100.0),
     "tf60_Ra1": dict(tf=60.0, r_alpha=1.0),
     "tf30_fixed_pump": dict(tf=30.0, r_alpha=100.0, fixed_pump=True),
+    # an active pump-rate bound (about 74 cc/s) makes the indirect problem a multi-arc one
+    "tf30_pump_bound": dict(tf=30.0, r_alpha=100.0, pump_max=0.015),
 }
 
 # SCP converges only linearly at Ralpha = 1 (60-70 iterations at the time of writing, against
@@ -43,6 +45,10 @@ def test_every_method_converges(case):
         assert e["status"] == "converged", (m, e["message"])
         assert e["solve_time_s"] > 0 and math.isfinite(e["cost"])
     assert res["methods"]["pseudospectral"]["nodes"] == 101
+    if name == "tf30_pump_bound":
+        for m in ("scp", "indirect", "indirect_shooting", "direct_shooting"):
+            U = res["methods"][m]["trajectory"]["u"][:, 1]
+            assert np.abs(U).max() <= 0.015 + 1e-9 and np.abs(U).max() > 0.015 - 1e-6, m   # on the bound
 
 
 def test_costs_agree(case):

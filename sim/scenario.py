@@ -302,7 +302,11 @@ def estimator_config(scenario: Scenario, **overrides):
                                              + 2 * math.pi * sink / oc.iw_vertical_scale))
     dW = p.g * p.m / oc.rho_surface * (abs(oc.pycnocline_drho) + abs(oc.rho_gradient) * 10.0)
     crossing = 2.0 * oc.pycnocline_thickness / max(sink, 1e-3)
-    q_bW = max(1e-5, dW ** 2 / crossing)
+    # a tenth of the walk that would cover the whole pycnocline's weight in one crossing at the
+    # dive's sink rate: the pull-up itself moves about a metre vertically, and with the full walk
+    # the bias soaks up the turbulence kicks (applied just before each sample), so the W estimate
+    # zigzags cycle to cycle (0.115 N rms against 0.026 N in calm water) and a controller chases it
+    q_bW = max(1e-5, 0.1 * dW ** 2 / crossing)
     kw = dict(q_V=q_V, q_alpha=q_alpha, q_w=q_w, q_bW=q_bW, noise_depth=eff(s.depth), noise_pitch=eff(s.pitch), noise_bladder=eff(s.bladder_volume),
               noise_battery=eff(s.battery_position), noise_speed=eff(s.speed),
               rho_ref=scenario.pump.rho_ref, battery_mass=scenario.battery.mass,

@@ -348,12 +348,10 @@ def test_mpc_reproduces_the_offline_optimum_when_calm(shallow, plan, make_mpc):
     assert m["success"]
 
 
-#: The EKF's net-weight-bias random walk for the seeds tests: a tenth of estimator_config's. That
-#: one lets the bias wander by the whole pycnocline's weight over one crossing at the dive's sink
-#: rate; the pull-up moves about a metre vertically and the filter's W estimate then zigzags
-#: cycle to cycle (rms 0.115 N against 0.05 N), which the MPC chases. With the default the MPC
-#: misses the climb on 1 of 20 slocum-shallow seeds (seed 11: theta +2.15 deg against 2 deg).
-EKF_SEEDS = {"q_bW": "scale:0.1"}
+#: The EKF of the seeds tests: estimator_config's own (its net-weight-bias walk is a tenth of the
+#: one that covers the whole pycnocline in one crossing; with the full one the W estimate zigzags
+#: cycle to cycle and the MPC, chasing it, missed the climb on seed 11: theta +2.15 deg vs 2).
+EKF_SEEDS = {}
 
 
 @pytest.fixture(scope="module")
@@ -390,6 +388,8 @@ def test_mpc_keeps_the_margin_and_reaches_the_climb_on_every_seed(shallow_seeds)
         assert m["climb_reached"], (m["seed"], m["reasons"], m["diagnosis"])
 
 
+@pytest.mark.xfail(strict=True, reason="in slocum-shallow open-loop replay already succeeds on every seed and "
+                   "is as accurate as the MPC: the claim holds in slocum-pycnocline (tested below), not here")
 def test_open_loop_replay_fails_or_does_measurably_worse_on_the_same_seeds(shallow_seeds):
     """The issue's claim, tested as stated: open loop fails somewhere, or the MPC's terminal error
     (largest error / tolerance) is lower on at least 15 of the 20 paired seeds (sign test, p < 0.021).

@@ -71,6 +71,9 @@ class MPCSettings:
         Longest RK4 substep of the prediction [s].
     solver : str
         QP backend: ``"osqp"`` (default), ``"clarabel"`` or ``"cvxpy"``.
+    delay_cycles : int
+        Whole cycles between the estimate's time and the instant the command acts (0: from the
+        instant it is computed). The state is predicted over the commands already issued.
     """
 
     objective: str = "track"          # "track" the offline schedule or "shrinking" horizon to the target
@@ -83,6 +86,7 @@ class MPCSettings:
     terminal_tol: tuple = (0.005, 0.005, 0.005, 0.005, 0.02, 1e-4)  # "shrinking": terminal box [model units]
     max_substep: float = 1.0          # RK4 substep of the prediction [s] (the pitch mode takes seconds)
     solver: str = "osqp"              # QP backend
+    delay_cycles: int = 0             # cycles before a command acts; the plan starts after them
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -97,6 +101,9 @@ class MPCSettings:
                                             not isinstance(self.iterations, (int, np.integer)) or
                                             self.iterations < 1):
             raise ValueError(f"iterations must be an integer >= 1 or None, got {self.iterations!r}")
+        if isinstance(self.delay_cycles, bool) or not isinstance(self.delay_cycles, (int, np.integer)) \
+                or self.delay_cycles < 0:
+            raise ValueError(f"delay_cycles must be an integer >= 0, got {self.delay_cycles!r}")
         for name in ("q_track", "r_track", "terminal_tol"):
             v = np.asarray(getattr(self, name), float)
             if v.ndim != 1 or not np.all(np.isfinite(v)) or np.any(v < 0):
@@ -185,6 +192,7 @@ class MPC:
             self._grid_fixed = np.concatenate([[0.0], settings.cycle + dt * np.arange(settings.horizon)])
         self.plan = None
         self._ref_table = None
+        self._pending = []
         self.stats = {"step_time_s": [], "iterations": [], "violation": [], "status": [],
                       "timers": {"linearise": [], "assemble": [], "solve": []},
                       "fallbacks": 0, "fallback_log": []}
@@ -277,6 +285,8 @@ class MPC:
             raise ValueError(f"t must be a finite time [s], got {t!r}")
         if x_hat[self.model.speed_index] <= 0:
             raise ValueError(f"x_hat's speed must be > 0 m/s, got {x_hat[self.model.speed_index]}")
+        t_estimate = float(t)
+        t, x_hat = self._predict_over_pending(t_estimate, x_hat)
         solver = self._solver
         if solver is not None and self._grid_fixed is not None:
             # tracking: same grid and pattern; only x0, the reference and the guess change
@@ -304,6 +314,8 @@ class MPC:
             X, U = self._fallback(times, guess, reason, float(t))
             violation = float("nan")
         u = np.clip(U[0], self.problem.u_lo, self.problem.u_hi)
+        if self.settings.delay_cycles:
+            self._pending = (self._pending + [u.copy()])[-self.settings.delay_cycles:]
         st = self.stats
         st["step_time_s"].append(time.perf_counter() - t0)
         st["iterations"].append(cnt.iterations)
@@ -313,6 +325,32 @@ class MPC:
         st["timers"]["assemble"].append(cnt.assemble_s)
         st["timers"]["solve"].append(cnt.qp_s)
         return u
+
+    def _predict_over_pending(self, t, x):
+        """Time and state at which the command now computed will act: ``delay_cycles`` cycles
+        ahead, flown on the model (RK4) with the commands already issued (the schedule's at first)."""
+        d = self.settings.delay_cycles
+        if not d:
+            return t, x
+        cycle = self.settings.cycle
+        pending = list(self._pending)
+        if len(pending) < d:
+            _, U_ref = self._reference(t + cycle * np.arange(d))
+            pending = [U_ref[k] for k in range(d - len(pending))] + pending
+        n = max(1, int(np.ceil(cycle / self.settings.max_substep)))
+        h = cycle / n
+        f = self.model.f
+        for u in pending:
+            for _ in range(n):
+                k1 = f(x, u)
+                k2 = f(x + 0.5 * h * k1, u)
+                k3 = f(x + 0.5 * h * k2, u)
+                k4 = f(x + h * k3, u)
+                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        v = self.model.speed_index
+        if not (np.all(np.isfinite(x)) and x[v] > 0):
+            raise ValueError("the state predicted over the pending commands left the model's domain")
+        return t + d * cycle, x
 
     def _fallback(self, times, guess, reason, t):
         """Keep flying the previous plan, shifted by a cycle; count and log it."""

@@ -229,7 +229,7 @@ class MPCController:
         self.mpc.inject_failure(n=n)
 
 
-def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settings=None):
+def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settings=None, delay_cycles: int = 0):
     """Build a controller by name for a scenario.
 
     Parameters
@@ -245,8 +245,10 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
         The MPC's problem (actuator limits as bounds); default
         :func:`sim.planning.offline_problem`.
     mpc_settings : MPCSettings, optional
-        The MPC's settings; default ``MPCSettings(cycle=scenario.run.cycle)``. Its cycle must
-        be the scenario's.
+        The MPC's settings; default ``MPCSettings(cycle=scenario.run.cycle,
+        delay_cycles=delay_cycles)``. Its cycle must be the scenario's.
+    delay_cycles : int
+        The loop's command delay in cycles, which the default MPC predicts over.
 
     Returns
     -------
@@ -267,7 +269,8 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
         return OpenLoopReplay(schedule, scenario.run.cycle)
     from glidermpc.mpc import MPC, MPCSettings
 
-    settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle)
+    settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle,
+                                                                         delay_cycles=delay_cycles)
     if abs(settings.cycle - scenario.run.cycle) > 1e-12:
         raise ValueError(f"mpc_settings.cycle = {settings.cycle!r} s must be the scenario's cycle "
                          f"{scenario.run.cycle!r} s (the plan's first interval is the held command)")

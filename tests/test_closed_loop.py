@@ -479,3 +479,15 @@ def test_in_slocum_pycnocline_the_mpc_does_better_than_open_loop():
     assert all(m["time_beyond_margin_s"] == 0.0 for m in mpc_m)
     assert n_mpc > n_ol
     assert better > N_SEEDS // 2
+
+
+def test_mpc_that_predicts_over_a_one_cycle_delay_still_reaches_the_climb(shallow, make_mpc):
+    """A command that acts one cycle late: the MPC plans from the state predicted over the command
+    already issued. Blind to the delay it over-corrects and leaves the stall margin."""
+    seeds = range(5)
+    aware = [run_closed_loop(shallow, make_mpc(delay_cycles=1), seed=s, delay_cycles=1).metrics() for s in seeds]
+    blind = run_closed_loop(shallow, make_mpc(), seed=0, delay_cycles=1).metrics()
+    print(f"\none-cycle delay: aware success {sum(m['success'] for m in aware)}/5, peak |alpha| "
+          f"{max(m['max_abs_alpha_deg'] for m in aware):.2f} deg; blind peak |alpha| {blind['max_abs_alpha_deg']:.2f} deg")
+    assert all(m["success"] and m["time_beyond_margin_s"] == 0.0 for m in aware)
+    assert not blind["success"] and blind["max_abs_alpha_deg"] > max(m["max_abs_alpha_deg"] for m in aware)

@@ -22,14 +22,17 @@ def offline():
     return problem, sched
 
 
-def fly(mpc, model, x0, t_end, perturb=None):
-    """The model itself as the plant: each command held over one cycle (solve_ivp, rtol 1e-10)."""
+def fly(mpc, model, x0, t_end, perturb=None, delay=0, first=None):
+    """The model itself as the plant: each command held over one cycle (solve_ivp, rtol 1e-10),
+    acting ``delay`` cycles after it is computed (``first`` flies the cycles before)."""
     x = np.array(x0, float)
     ts, xs, us = [0.0], [x.copy()], []
+    queue = [np.asarray(first(k * CYCLE), float) for k in range(delay)]
     t = 0.0
     while t < t_end - 1e-9:
         x_hat = x if perturb is None else perturb(t, x)
-        u = mpc.step(t, x_hat)
+        queue.append(mpc.step(t, x_hat))
+        u = queue.pop(0)
         sol = solve_ivp(lambda _t, y: model.f(y, u), (t, t + CYCLE), x, rtol=1e-10, atol=1e-12)
         x = sol.y[:, -1]
         t += CYCLE
@@ -96,6 +99,20 @@ def test_an_injected_solver_failure_falls_back_and_the_flight_continues(offline)
     assert final[0] < 5e-3 and math.degrees(final[2]) < 0.5
 
 
+def test_a_one_cycle_delay_is_predicted_over_and_the_climb_still_reached(offline):
+    problem, sched = offline
+    mean_control = lambda t: sched.control_at(np.linspace(t, t + CYCLE, 9)).mean(axis=0)  # noqa: E731
+    blind = MPC(problem, sched, MPCSettings())
+    aware = MPC(problem, sched, MPCSettings(delay_cycles=1))
+    err = {}
+    for name, mpc in (("blind", blind), ("aware", aware)):
+        t, X, U = fly(mpc, problem.model, problem.x0, problem.tf, delay=1, first=mean_control)
+        err[name] = np.abs(X[-1] - problem.xf)
+    a = err["aware"]
+    assert a[0] < 5e-3 and math.degrees(a[1]) < 0.5 and math.degrees(a[2]) < 0.5
+    assert err["blind"][2] > 2 * a[2]            # ignoring the delay is measurably worse
+
+
 def test_shrinking_horizon_reaches_the_target_climb(offline):
     problem, sched = offline
     mpc = MPC(problem, sched, MPCSettings(objective="shrinking", horizon=15))
@@ -117,7 +134,8 @@ def test_an_estimate_beyond_the_stall_margin_is_handled_not_a_crash(offline):
 
 
 @pytest.mark.parametrize("kwargs", [dict(objective="lqr"), dict(horizon=1), dict(cycle=0.0), dict(iterations=0),
-                                    dict(q_track=(1.0, -1.0)), dict(max_substep=float("nan"))])
+                                    dict(q_track=(1.0, -1.0)), dict(max_substep=float("nan")),
+                                    dict(delay_cycles=-1)])
 def test_bad_settings_raise_value_error(kwargs):
     with pytest.raises(ValueError):
         MPCSettings(**kwargs)

@@ -156,7 +156,8 @@ def run(args) -> int:
         problem = offline_problem(scenario, N=args.intervals)
         schedule = offline_schedule(scenario, problem=problem)
         print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)")
-    ctrl = make_controller(args.controller, scenario, schedule=schedule, problem=problem)
+    ctrl = make_controller(args.controller, scenario, schedule=schedule, problem=problem,
+                           delay_cycles=args.delay_cycles)
     result = run_closed_loop(scenario, ctrl, seed=args.seed, estimator="perfect" if args.perfect_estimate else "ekf",
                              calm=args.calm, delay_cycles=args.delay_cycles, reference=schedule,
                              ekf_overrides={"q_bW": f"scale:{args.ekf_q_bw_scale!r}"})

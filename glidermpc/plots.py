@@ -1,8 +1,6 @@
 """Figures like the report's panels; matplotlib is imported only here."""
 from __future__ import annotations
 
-import os
-import tempfile
 
 import numpy as np
 
@@ -19,17 +17,10 @@ def _figure():
 
 
 def _save(fig, path):
-    """Save atomically: render to a temporary file beside ``path``, then rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    ext = os.path.splitext(path)[1] or ".png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Save atomically (see :func:`glidermpc.files.atomic_save_figure`)."""
+    from glidermpc.files import atomic_save_figure
+
+    atomic_save_figure(fig, path, dpi=110)
 
 
 def plot_glide_polar(path, V=0.77):

@@ -4,36 +4,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .files import atomic_write_text
+
 __all__ = ["Schedule", "atomic_write_text", "fly_out"]
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, then rename).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Destination.
-    text : str
-        Contents.
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def fly_out(model, t_nodes, x0, control_function, rtol=1e-10, atol=1e-12):

@@ -6,8 +6,6 @@ Units at this edge: degrees, cm/s, cc/s, inches of battery travel. The pump rate
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 
 import numpy as np
 
@@ -26,17 +24,10 @@ def _plt():
 
 
 def _save(fig, path):
-    """Render to a temporary file beside ``path``, then rename (atomic)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    ext = os.path.splitext(os.fspath(path))[1] or ".png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Save atomically (see :func:`glidermpc.files.atomic_save_figure`)."""
+    from glidermpc.files import atomic_save_figure
+
+    atomic_save_figure(fig, path, dpi=100)
 
 
 def _stairs(ax, t, u, **kw):

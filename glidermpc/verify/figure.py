@@ -1,8 +1,6 @@
 """The report's figure 7: every method's pull-up on the same axes. matplotlib is imported here only."""
 from __future__ import annotations
 
-import os
-import tempfile
 
 import numpy as np
 
@@ -93,17 +91,10 @@ def plot_comparison(path, result, params=None, title=None):
         legend_ax.legend(handles, labels, loc="center", fontsize=9, title="method")
     fig.suptitle(title if title is not None else f"Every method on {result['problem']['name']}")
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(os.fspath(path)))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    os.close(fd)
+    from ..files import atomic_save_figure
+
     try:
-        fig.savefig(tmp, dpi=110)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)     # mkstemp's 0600 would hide the figure from others
-        os.replace(tmp, path)
+        atomic_save_figure(fig, path, dpi=110)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return drawn

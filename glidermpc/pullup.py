@@ -18,7 +18,7 @@ from .schedule import Schedule
 from .scp import SCPSettings, SCPSolver, SCPStatus
 
 __all__ = ["report_problem", "solve_pullup", "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC",
-           "RIGID_SCP_DEFAULTS", "default_settings"]
+           "RIGID_SCP_DEFAULTS", "default_settings", "guess_for_shape"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
 REPORT_BC = {"V0": 0.77, "gamma0": math.radians(-12.7), "Wt0": 0.124,
@@ -117,7 +117,16 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
                                  x_lo=x_lo, x_hi=x_hi, name=name)
 
 
-def _guess(shape, disc):
+def guess_for_shape(shape: str, disc):
+    """The initial guess of one strategy shape on a discretisation.
+
+    Parameters
+    ----------
+    shape : str
+        A shape named in :data:`STRATEGIES` (or the rigid body's strategies).
+    disc : Discretization
+        The transcription bound to the problem.
+    """
     from .guess import dive_then_climb_guess, point_mass_mapped_guess, rigid_straight_guess, straight_line_guess
 
     if isinstance(disc.problem.model, RigidBodyModel):
@@ -144,7 +153,7 @@ def _schedule(solver: SCPSolver, strategy: str, attempts: list) -> Schedule:
     X, U = solver.X, solver.U
     costates = None
     if solver.duals is not None:
-        costates = (solver.duals * solver.qp.cost_scale).reshape(disc.N, disc.n_x)
+        costates = (solver.duals * solver.qp.cost_scale).reshape(-1, disc.n_x)
     cnt = solver.counters
     return Schedule(problem=solver.problem, disc=disc, t=disc.t.copy(), X=X.copy(), U=U.copy(),
                     status=solver.status.value, message=solver.message, cost=solver.cost.value(solver.z),
@@ -209,7 +218,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     for name, g in shapes:
         if g is None:
             try:
-                g = _guess(name, disc)
+                g = guess_for_shape(name, disc)
             except RuntimeError as exc:   # a guess that needs a solve of its own may fail
                 attempts.append({"shape": name, "status": "guess_failed", "cost": float("nan"),
                                  "iterations": 0, "message": str(exc)})

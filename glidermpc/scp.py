@@ -251,7 +251,7 @@ class SCPSolver:
         self.transcription = transcription if transcription is not None else MultipleShooting()
         self.disc = discretization if discretization is not None else self.transcription.discretize(problem)
         self.cost = QuadraticCost(self.disc)
-        self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty)
+        self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
         X, U = guess
         X = np.asarray(X, dtype=float)
@@ -499,8 +499,11 @@ class SCPSolver:
         c = np.abs(self.c / self.qp.c_scale).reshape(-1, disc.n_x)
         k, i = np.unravel_index(int(np.argmax(c)), c.shape)
         raw = np.abs(self.c).reshape(-1, disc.n_x)
+        # the time each defect block belongs to: the end of its interval for multiple shooting
+        times = getattr(disc, "constraint_times", None)
+        t_k = float(times[k]) if times is not None else float(disc.t[min(k + 1, disc.n_nodes - 1)])
         return {"state": model.state_names[i], "unit": model.state_units[i],
-                "t": float(disc.t[min(k + 1, disc.n_nodes - 1)]), "value": float(raw[k, i]),
+                "t": t_k, "value": float(raw[k, i]),
                 "max_by_state": {n: float(raw[:, j].max()) for j, n in enumerate(model.state_names)}}
 
     def run(self) -> SCPStatus:

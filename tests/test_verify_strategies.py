@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from glidermpc.discretize import MultipleShooting
-from glidermpc.pullup import STRATEGIES, _guess, report_problem, solve_pullup
+from glidermpc.pullup import STRATEGIES, guess_for_shape, report_problem, solve_pullup
 from glidermpc.verify import certify, scp_costates
 
 SHAPES = STRATEGIES["multistart"]          # every shape any strategy tries
@@ -29,7 +29,7 @@ def test_every_strategy_shape_is_covered():
 def run(request):
     tf, shape = request.param
     prob = report_problem(tf=tf)
-    guess = _guess(shape, MultipleShooting().discretize(prob))
+    guess = guess_for_shape(shape, MultipleShooting().discretize(prob))
     sched = solve_pullup(prob, guess=guess, fly_out=False)
     t, lam = scp_costates(sched)
     u = sched.control_at(t)

@@ -63,6 +63,10 @@ class _BandedCheck:
         lo, hi = np.minimum(i, j), np.maximum(i, j)
         self.bandwidth = int((hi - lo).max()) if lo.size else 0
         self.n = n
+        # a wide band (a global collocation's dense differentiation matrix) costs more as a
+        # band than as a dense matrix
+        self.dense = self.bandwidth > n // 8
+        self._rows, self._cols = lo, hi
         # P.data is in CSC order, which is the order of tocoo(): the same positions
         self._positions = np.flatnonzero(inside)
         self._band_index = (self.bandwidth + lo - hi) * n + hi
@@ -71,6 +75,15 @@ class _BandedCheck:
         """Whether the step block of the matrix with values ``data`` (P's pattern) is definite."""
         from scipy.linalg import LinAlgError, cholesky_banded
 
+        if self.dense:
+            M = np.zeros((self.n, self.n))
+            np.add.at(M, (self._rows, self._cols), data[self._positions])
+            M = np.triu(M) + np.triu(M, 1).T
+            try:
+                np.linalg.cholesky(M)
+            except np.linalg.LinAlgError:
+                return False
+            return True
         ab = np.zeros((self.bandwidth + 1) * self.n)
         np.add.at(ab, self._band_index, data[self._positions])
         try:
@@ -125,9 +138,12 @@ class TrustRegionQP:
     penalty : float
         Weight w of the L1 penalty on the scaled virtual control, in units of the normalised
         cost (the cost divided by its largest scaled curvature, ``cost_scale``).
+    second_order : bool
+        Make room for the dynamics' curvature and the Gauss-Newton term in P's pattern (the
+        SCP's ``second_order`` setting); without it P holds only the cost and the trust term.
     """
 
-    def __init__(self, disc, cost, penalty: float):
+    def __init__(self, disc, cost, penalty: float, second_order: bool = True):
         self.disc, self.cost, self.penalty = disc, cost, float(penalty)
         prob, model = disc.problem, disc.model
         nz, nc = disc.n_z, disc.n_constraints
@@ -152,7 +168,10 @@ class TrustRegionQP:
         hr, hc = disc.hess_rows, disc.hess_cols
         free = ~self.z_fixed
         self._hess_keep = (hr <= hc) & free[hr] & free[hc]
-        self._pair_a, self._pair_b = self._row_pairs(disc.jac_rows, disc.jac_cols)
+        if not second_order:
+            self._hess_keep[:] = False
+        self._pair_a, self._pair_b = self._row_pairs(disc.jac_rows, disc.jac_cols) if second_order else \
+            (np.zeros(0, np.int64), np.zeros(0, np.int64))
         keep = free[disc.jac_cols[self._pair_a]] & free[disc.jac_cols[self._pair_b]]
         self._pair_a, self._pair_b = self._pair_a[keep], self._pair_b[keep]
         jr_pair, jc_pair = disc.jac_cols[self._pair_a], disc.jac_cols[self._pair_b]
@@ -167,7 +186,7 @@ class TrustRegionQP:
         self._hess_scale = (self.z_scale[hr] * self.z_scale[hc])[self._hess_keep]
         self._pair_pos = self._P_positions(jr_pair, jc_pair)
         self._free_cols = free[disc.jac_cols]
-        self._band = _BandedCheck(self.P, nz)
+        self._band = _BandedCheck(self.P, nz) if second_order else None
         self.sigma = GAUSS_NEWTON_WEIGHT
         self._q_base = None
         self._Js = None

@@ -59,6 +59,9 @@ class MPCSettings:
         Length of the later intervals in ``track`` [s]; default ``cycle``.
     iterations : int or None
         SCP iterations per step; 1 is the real-time iteration, None runs to convergence.
+    rescue_iterations : int
+        Further iterations allowed when the last one was rejected or needed virtual control
+        (the shifted plan is far from what the state now allows, e.g. an unreachable target).
     q_track : tuple of float
         ``track``: weights of the squared state errors, each divided by the model's scale of
         that state, per second.
@@ -81,6 +84,7 @@ class MPCSettings:
     cycle: float = 4.0                # flight-computer cycle = first interval [s]
     interval: float | None = None     # later intervals in "track" [s]; None: one cycle
     iterations: int | None = 1        # SCP iterations per step (1: real-time iteration; None: converge)
+    rescue_iterations: int = 10       # more iterations when a step is rejected or needs virtual control
     q_track: tuple = (10.0, 10.0, 100.0, 10.0, 100.0, 10.0)  # state-error weights on (x - x_ref)/x_scale, per s
     r_track: tuple = (0.01, 0.01)     # control-deviation weights on (u - u_ref)/u_scale, per s
     terminal_tol: tuple = (0.005, 0.005, 0.005, 0.005, 0.02, 1e-4)  # "shrinking": terminal box [model units]
@@ -101,6 +105,9 @@ class MPCSettings:
                                             not isinstance(self.iterations, (int, np.integer)) or
                                             self.iterations < 1):
             raise ValueError(f"iterations must be an integer >= 1 or None, got {self.iterations!r}")
+        if isinstance(self.rescue_iterations, bool) or not isinstance(self.rescue_iterations, (int, np.integer)) \
+                or self.rescue_iterations < 0:
+            raise ValueError(f"rescue_iterations must be an integer >= 0, got {self.rescue_iterations!r}")
         if isinstance(self.delay_cycles, bool) or not isinstance(self.delay_cycles, (int, np.integer)) \
                 or self.delay_cycles < 0:
             raise ValueError(f"delay_cycles must be an integer >= 0, got {self.delay_cycles!r}")
@@ -184,7 +191,8 @@ class MPC:
         # an RTI step needs far less than the offline 1e-8: 1e-5 (polished) gives the same plans
         options = {"settings": {"eps_abs": 1e-5, "eps_rel": 1e-5}} if settings.solver == "osqp" else {}
         self._backend = _Injectable(make_backend(settings.solver, **options))
-        self._scp_settings = SCPSettings(max_iterations=settings.iterations or 100)
+        self._scp_settings = SCPSettings(max_iterations=(settings.iterations + settings.rescue_iterations)
+                                         if settings.iterations else 100)
         self._solver = None
         self._grid_fixed = None
         if settings.objective == "track":
@@ -301,7 +309,7 @@ class MPC:
                                settings=self._scp_settings)
             solver.restart(guess, x0=x_hat)
             self._solver = solver
-        solver.run()
+        self._iterate(solver)
         cnt = solver.counters
         solved = cnt.accepted > 0 or (cnt.qp_failures == 0 and solver.status is not SCPStatus.SOLVER_FAILED)
         if solved and np.all(np.isfinite(solver.z)):
@@ -325,6 +333,20 @@ class MPC:
         st["timers"]["assemble"].append(cnt.assemble_s)
         st["timers"]["solve"].append(cnt.qp_s)
         return u
+
+    def _iterate(self, solver) -> None:
+        """The step's SCP iterations: the set number, then rescue iterations while in trouble."""
+        n = self.settings.iterations
+        while solver.status is SCPStatus.RUNNING:
+            solver.step()
+            if n is None or solver.counters.iterations < n:
+                continue
+            if solver.counters.qp_failures:
+                break                     # a failed QP is the fallback's business, not a rescue's
+            last = solver.history[-1]
+            trouble = not last.accepted or not (last.virtual_control <= 1e-6)
+            if not trouble:
+                break
 
     def _predict_over_pending(self, t, x):
         """Time and state at which the command now computed will act: ``delay_cycles`` cycles

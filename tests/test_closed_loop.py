@@ -438,14 +438,20 @@ def test_injected_solver_failure_falls_back_and_the_flight_continues(shallow, ma
 
 
 def test_mpc_with_a_pump_too_slow_for_tf_never_reports_success(shallow, plan, make_mpc):
-    """Measured: the MPC holds the pump at its 2 cc/s limit, pitches up for the climb while still
-    heavy and stalls: |alpha| reaches 37 deg (the stall margin is a soft constraint)."""
+    """The MPC holds the pump at its 2 cc/s limit and, when the climb is out of reach, keeps the
+    stall margin rather than pitch up while heavy: its plans need virtual control, which it
+    reports, and the rescue iterations re-plan instead of flying a stale linearisation (with one
+    iteration per step and no rescue |alpha| reached 37 deg)."""
     sc = dataclasses.replace(shallow, pump=dataclasses.replace(shallow.pump, rate_max=2 * CC))
     r = run_closed_loop(sc, make_mpc(problem=offline_problem(sc, N=30)), seed=3)
     m = r.metrics()
-    print(f"\nMPC, 2 cc/s pump: reasons {m['reasons']}; diagnosis {m['diagnosis']}")
+    print(f"\nMPC, 2 cc/s pump: peak |alpha| {m['max_abs_alpha_deg']:.2f} deg, reported violation "
+          f"{m['max_violation']}; reasons {m['reasons']}; diagnosis {m['diagnosis']}")
     assert not m["success"] and not m["climb_reached"]
     assert any("W" in x for x in m["reasons"])
+    assert m["max_abs_alpha_deg"] < math.degrees(sc.success.alpha_margin)
+    assert m["time_beyond_margin_s"] == 0.0
+    assert m["max_violation"] is not None and m["max_violation"] > 1e-3
 
 
 def test_in_slocum_pycnocline_the_mpc_does_better_than_open_loop():

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["positive", "finite", "intervals", "add_point_mass_problem_flags", "point_mass_problem",
+__all__ = ["positive", "finite", "integer", "intervals", "add_point_mass_problem_flags", "point_mass_problem",
            "add_rigid_body_problem_flags", "rigid_body_problem_from_args", "MODELS", "POINT_MASS_ONLY",
            "RIGID_BODY_ONLY", "problem_from_args"]
 
@@ -61,21 +61,31 @@ def finite(name):
     return _number(name)
 
 
-def intervals(text):
-    """An argparse type for ``--intervals``: an integer >= 2.
+def integer(name, minimum):
+    """An argparse type: an integer >= ``minimum``, with errors naming the flag.
 
     Parameters
     ----------
-    text : str
-        The flag's text.
+    name : str
+        The flag, for the error message.
+    minimum : int
+        Smallest valid value.
     """
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--intervals must be an integer >= 2, got {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"--intervals must be an integer >= 2, got {v}")
-    return v
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {v}")
+        return v
+    parse.__doc__ = (f"Parse {name}: an integer >= {minimum}.\n\nParameters\n----------\n"
+                     f"text : str\n    The flag's text.")
+    return parse
+
+
+#: ``--intervals``: an integer >= 2.
+intervals = integer("--intervals", 2)
 
 
 def add_point_mass_problem_flags(p):

@@ -5,35 +5,11 @@ import json
 import math
 import sys
 
-from ._args import intervals, positive
+from ._args import integer, intervals, positive
 
 __all__ = ["register", "run", "result_json"]
 
 CONTROLLER_CHOICES = ("mpc", "open-loop", "slocum-pd")
-
-
-def _seed(text):
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {v}")
-    return v
-
-
-def _delay(text):
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--delay-cycles must be an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"--delay-cycles must be an integer >= 0, got {v}")
-    return v
 
 
 def register(sub):
@@ -46,15 +22,16 @@ def register(sub):
     """
     p = sub.add_parser("simulate", help="fly a pull-up closed loop (plant, sensors, EKF, controller, actuators)")
     p.add_argument("--scenario", default="slocum-shallow",
-                   help="a shipped scenario name (report, slocum-shallow) or a .toml file (default slocum-shallow)")
+                   help="a shipped scenario name (report, slocum-shallow, slocum-pycnocline) or a .toml file "
+                        "(default slocum-shallow)")
     p.add_argument("--controller", choices=CONTROLLER_CHOICES, default="mpc",
                    help="mpc (receding horizon on the EKF), open-loop (the offline optimum replayed) or "
                         "slocum-pd (today's practice: fixed pump rate, pitch PD with deadband); default mpc")
-    p.add_argument("--seed", type=_seed, default=None, help="world seed (default the scenario's)")
+    p.add_argument("--seed", type=integer("--seed", 0), default=None, help="world seed (default the scenario's)")
     p.add_argument("--intervals", type=intervals, default=60, help="intervals of the offline plan (default 60)")
     p.add_argument("--perfect-estimate", action="store_true", help="hand the controller the true state (no EKF)")
     p.add_argument("--calm", action="store_true", help="switch sensor noise and ocean disturbances off")
-    p.add_argument("--delay-cycles", type=_delay, default=0,
+    p.add_argument("--delay-cycles", type=integer("--delay-cycles", 0), default=0,
                    help="cycles before a computed command acts (default 0: from the instant it is computed)")
     p.add_argument("--ekf-q-bw-scale", type=positive("--ekf-q-bw-scale"), default=1.0,
                    help="scale the EKF's net-weight-bias random walk (default 1: sim.scenario.estimator_config's)")

@@ -3,28 +3,9 @@ from __future__ import annotations
 
 import json
 
-from ._args import add_point_mass_problem_flags, intervals, point_mass_problem
+from ._args import add_point_mass_problem_flags, integer, intervals, point_mass_problem
 
 __all__ = ["register", "run"]
-
-
-def intervals_or_one(text):
-    """An argparse type for ``--lgl-segments``: an integer >= 1.
-
-    Parameters
-    ----------
-    text : str
-        The flag's text.
-    """
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--lgl-segments must be an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"--lgl-segments must be an integer >= 1, got {v}")
-    return v
 
 
 def register(sub):
@@ -39,10 +20,10 @@ def register(sub):
                                       "pseudospectral methods; compare and certify")
     add_point_mass_problem_flags(p)
     p.add_argument("--strategy", default="auto", help="SCP initial guess: auto, dive-then-climb, straight, multistart")
-    p.add_argument("--max-iterations", type=intervals, default=100, help="SCP iteration limit (default 100)")
-    p.add_argument("--lgl-nodes", type=intervals, default=None,
+    p.add_argument("--max-iterations", type=integer("--max-iterations", 1), default=100, help="SCP iteration limit (default 100)")
+    p.add_argument("--lgl-nodes", type=integer("--lgl-nodes", 2), default=None,
                    help="pseudospectral nodes (default intervals + 1, rounded to whole segments)")
-    p.add_argument("--lgl-segments", type=intervals_or_one, default=None,
+    p.add_argument("--lgl-segments", type=integer("--lgl-segments", 1), default=None,
                    help="pseudospectral segments (default about one per 10 nodes; 1 = one global polynomial)")
     p.add_argument("--json", metavar="PATH", help="write the comparison and the certificate as JSON")
     p.add_argument("--plot", metavar="PATH", help="write the report's figure 7 (PNG): V, gamma, net mass, "

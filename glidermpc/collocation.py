@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .layout import NodeLayout
 from .problem import OptimalControlProblem
 
 __all__ = ["LGLCollocation", "LGLDiscretization", "lgl_nodes", "lgl_differentiation_matrix",
@@ -223,7 +224,7 @@ def _on_nodes(problem, t):
     return problem.replace(N=t.size - 1, grid=t, x_track=xt, fixed_controls=fixed)
 
 
-class LGLDiscretization:
+class LGLDiscretization(NodeLayout):
     """An LGL collocation bound to one problem (see :class:`LGLCollocation`).
 
     It offers the members the SCP engine uses (those of
@@ -286,47 +287,6 @@ class LGLDiscretization:
         self._build_hessian_pattern()
 
     # -- variable layout -------------------------------------------------------------
-    def x_index(self, k, i):
-        """Position of state component ``i`` at node ``k`` in ``z``.
-
-        Parameters
-        ----------
-        k, i : int
-            Node and component.
-        """
-        return k * self.n_x + i
-
-    def u_index(self, k, j):
-        """Position of control component ``j`` at node ``k`` in ``z``.
-
-        Parameters
-        ----------
-        k, j : int
-            Node and component.
-        """
-        return self.n_nodes * self.n_x + k * self.n_u + j
-
-    def pack(self, X, U) -> np.ndarray:
-        """Stack states ``X`` ``(n_nodes, n_x)`` and controls ``U`` ``(n_nodes, n_u)`` into ``z``.
-
-        Parameters
-        ----------
-        X, U : array_like
-            States and controls at the nodes.
-        """
-        return np.concatenate([np.asarray(X, float).ravel(), np.asarray(U, float).ravel()])
-
-    def unpack(self, z):
-        """Split ``z`` into states ``(n_nodes, n_x)`` and controls ``(n_nodes, n_u)``.
-
-        Parameters
-        ----------
-        z : ndarray
-            Stacked variables.
-        """
-        nxz = self.n_nodes * self.n_x
-        return z[:nxz].reshape(self.n_nodes, self.n_x), z[nxz:].reshape(self.n_unodes, self.n_u)
-
     def _build_pattern(self):
         n, nx, nu = self.n_nodes, self.n_x, self.n_u
         i = np.arange(n)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .layout import NodeLayout
 from .problem import OptimalControlProblem
 
 __all__ = ["MultipleShooting", "Discretization", "rk4_interval"]
@@ -135,7 +136,7 @@ class MultipleShooting:
         return Discretization(self, problem)
 
 
-class Discretization:
+class Discretization(NodeLayout):
     """A multiple-shooting transcription bound to one problem (see :class:`MultipleShooting`).
 
     Parameters
@@ -171,30 +172,6 @@ class Discretization:
         self.state_weights = np.zeros(N + 1)
         self.state_weights[:-1] += self.h / 2.0
         self.state_weights[1:] += self.h / 2.0
-
-    # -- variable layout -------------------------------------------------------------
-    def x_index(self, k, i):
-        """Position of state component ``i`` at node ``k`` in ``z``."""
-        return k * self.n_x + i
-
-    def u_index(self, k, j):
-        """Position of control component ``j`` at control node ``k`` in ``z``."""
-        return self.n_nodes * self.n_x + k * self.n_u + j
-
-    def pack(self, X, U) -> np.ndarray:
-        """Stack states ``X`` ``(n_nodes, n_x)`` and controls ``U`` ``(n_unodes, n_u)`` into ``z``.
-
-        Parameters
-        ----------
-        X, U : array_like
-            States and controls at the nodes.
-        """
-        return np.concatenate([np.asarray(X, float).ravel(), np.asarray(U, float).ravel()])
-
-    def unpack(self, z):
-        """Split ``z`` into states ``(n_nodes, n_x)`` and controls ``(n_unodes, n_u)``."""
-        nxz = self.n_nodes * self.n_x
-        return z[:nxz].reshape(self.n_nodes, self.n_x), z[nxz:].reshape(self.n_unodes, self.n_u)
 
     def _build_pattern(self):
         nx, nu, N = self.n_x, self.n_u, self.N

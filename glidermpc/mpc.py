@@ -77,6 +77,9 @@ class MPCSettings:
     delay_cycles : int
         Whole cycles between the estimate's time and the instant the command acts (0: from the
         instant it is computed). The state is predicted over the commands already issued.
+    depth_max : float or None
+        Deepest allowed depth [m, positive down]. The prediction then carries the depth as a
+        state (:class:`~glidermpc.models.depth.WithDepth`) and ``x_hat`` must end with it.
     """
 
     objective: str = "track"          # "track" the offline schedule or "shrinking" horizon to the target
@@ -91,6 +94,7 @@ class MPCSettings:
     max_substep: float = 1.0          # RK4 substep of the prediction [s] (the pitch mode takes seconds)
     solver: str = "osqp"              # QP backend
     delay_cycles: int = 0             # cycles before a command acts; the plan starts after them
+    depth_max: float | None = None    # depth limit [m, down]; x_hat then ends with the depth
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -111,6 +115,10 @@ class MPCSettings:
         if isinstance(self.delay_cycles, bool) or not isinstance(self.delay_cycles, (int, np.integer)) \
                 or self.delay_cycles < 0:
             raise ValueError(f"delay_cycles must be an integer >= 0, got {self.delay_cycles!r}")
+        if self.depth_max is not None and (isinstance(self.depth_max, bool) or
+                                           not isinstance(self.depth_max, (int, float)) or
+                                           not np.isfinite(self.depth_max)):
+            raise ValueError(f"depth_max must be a finite depth [m] or None, got {self.depth_max!r}")
         for name in ("q_track", "r_track", "terminal_tol"):
             v = np.asarray(getattr(self, name), float)
             if v.ndim != 1 or not np.all(np.isfinite(v)) or np.any(v < 0):
@@ -185,6 +193,20 @@ class MPC:
                 raise ValueError(f"settings.{name} must have {n} entries for {type(model).__name__}, "
                                  f"got {len(getattr(settings, name))}")
         self.problem, self.reference, self.settings = problem, reference, settings
+        self.depth_max = settings.depth_max
+        self._x_lo, self._x_hi, self._xf = problem.x_lo, problem.x_hi, problem.xf
+        self._q_track = np.asarray(settings.q_track, float)
+        self._terminal_tol = np.asarray(settings.terminal_tol, float)
+        if self.depth_max is not None:
+            from .models.depth import WithDepth
+
+            self.base_model = model
+            model = WithDepth(model)
+            self._x_lo = np.append(self._x_lo, -np.inf)
+            self._x_hi = np.append(self._x_hi, float(self.depth_max))
+            self._xf = np.append(self._xf, 0.0)
+            self._q_track = np.append(self._q_track, 0.0)          # a limit, not a target
+            self._terminal_tol = np.append(self._terminal_tol, np.inf)
         self.model = model
         self.tf = problem.tf
         self.transcription = MultipleShooting("zoh", max_substep=settings.max_substep)
@@ -206,27 +228,36 @@ class MPC:
                       "fallbacks": 0, "fallback_log": []}
 
     # -- references and guesses ------------------------------------------------------------
-    def _reference(self, times):
+    def _reference(self, times, depth_now=0.0):
         """Schedule states and controls at absolute ``times``; past tf the target and zero rates.
 
         The schedule is tabulated once (states integrated from its nodes every 0.05 s) and
-        interpolated linearly, so that a step does not integrate the reference again.
+        interpolated linearly, so that a step does not integrate the reference again. With a
+        depth limit the depth column is the schedule's depth change, from ``depth_now`` at
+        ``times[0]`` (a guess only: its tracking weight is zero).
         """
         if self._ref_table is None:
             ref = self.reference
             tf = float(ref.t[-1])
             tt = np.linspace(0.0, tf, max(2, int(np.ceil(tf / 0.05)) + 1))
-            self._ref_table = (tt, np.atleast_2d(ref.state_at(tt)), np.atleast_2d(ref.control_at(tt)))
-        tt, Xt, Ut = self._ref_table
+            Xt = np.atleast_2d(ref.state_at(tt))
+            zdot = self.problem.model.position_rates(Xt)[:, 1]
+            dz = np.concatenate([[0.0], np.cumsum(0.5 * (zdot[1:] + zdot[:-1]) * np.diff(tt))])
+            self._ref_table = (tt, Xt, np.atleast_2d(ref.control_at(tt)), dz, zdot[-1])
+        tt, Xt, Ut, dz, zdot_f = self._ref_table
         inside = times <= tt[-1]
+        nb = Xt.shape[1]
         X = np.empty((times.size, self.model.n_x))
         U = np.zeros((times.size, self.model.n_u))
-        X[~inside] = self.problem.xf
+        X[~inside, :nb] = self.problem.xf
         ti = times[inside]
-        for i in range(self.model.n_x):
+        for i in range(nb):
             X[inside, i] = np.interp(ti, tt, Xt[:, i])
         for j in range(self.model.n_u):
             U[inside, j] = np.interp(ti, tt, Ut[:, j])
+        if self.model.n_x > nb:
+            z = np.interp(times, tt, dz) + zdot_f * np.maximum(times - tt[-1], 0.0)
+            X[:, nb] = depth_now + z - z[0]
         return X, U
 
     def _shifted_plan(self, times):
@@ -237,7 +268,7 @@ class MPC:
         return X, Up[k]
 
     def _guess(self, times, x_hat):
-        X, U = self._shifted_plan(times) if self.plan is not None else self._reference(times)
+        X, U = self._shifted_plan(times) if self.plan is not None else self._reference(times, x_hat[-1])
         X = X.copy()
         X[0] = x_hat
         v = self.model.speed_index
@@ -250,9 +281,9 @@ class MPC:
         s, p = self.settings, self.problem
         if self._grid_fixed is not None:
             grid = self._grid_fixed
-            X_ref, U_ref = self._reference(t + grid)
+            X_ref, U_ref = self._reference(t + grid, x_hat[-1])
             R = np.asarray(s.r_track) / self.model.u_scale ** 2
-            Q = np.asarray(s.q_track) / self.model.x_scale ** 2
+            Q = self._q_track / self.model.x_scale ** 2
             xf, xf_tol = X_ref[-1], np.full(self.model.n_x, np.inf)
             extra = dict(Q=Q, x_track=X_ref, u_track=U_ref)
         else:
@@ -260,12 +291,12 @@ class MPC:
             later = np.linspace(s.cycle, remaining, s.horizon)
             grid = np.concatenate([[0.0], later])
             R = p.R.copy()
-            xf, xf_tol = p.xf, np.asarray(s.terminal_tol, float)
+            xf, xf_tol = self._xf, self._terminal_tol
             extra = {}
-        x0_inside = np.clip(x_hat, p.x_lo, p.x_hi)
+        x0_inside = np.clip(x_hat, self._x_lo, self._x_hi)
         prob = OptimalControlProblem(
             model=self.model, tf=float(grid[-1]), x0=x0_inside, xf=xf, xf_tol=xf_tol, N=s.horizon,
-            grid=grid, R=R, u_lo=p.u_lo, u_hi=p.u_hi, x_lo=p.x_lo, x_hi=p.x_hi,
+            grid=grid, R=R, u_lo=p.u_lo, u_hi=p.u_hi, x_lo=self._x_lo, x_hi=self._x_hi,
             name=f"MPC horizon at t = {t:.1f} s", **extra)
         return prob, t + grid
 
@@ -278,7 +309,8 @@ class MPC:
         t : float
             Manoeuvre time [s].
         x_hat : array_like
-            Estimated model state at ``t``, shape ``(n_x,)``.
+            Estimated model state at ``t``, shape ``(n_x,)``; with ``depth_max`` set, the depth
+            [m, positive down] follows as one more entry.
 
         Returns
         -------
@@ -299,7 +331,7 @@ class MPC:
         if solver is not None and self._grid_fixed is not None:
             # tracking: same grid and pattern; only x0, the reference and the guess change
             times = float(t) + self._grid_fixed
-            X_ref, U_ref = self._reference(times)
+            X_ref, U_ref = self._reference(times, x_hat[-1])
             guess = self._guess(times, x_hat)
             solver.restart(guess, x0=x_hat, x_track=X_ref, u_track=U_ref)
         else:

@@ -367,6 +367,9 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
             xh = estimate(t, y, applied)
             x_hat.append(np.array(xh, float))
             c0 = time.perf_counter()
+            if getattr(controller, "needs_depth", False):
+                # a depth-limited MPC plans on the depth too: the filter's, or the truth's
+                xh = np.append(xh, ekf.x[6] if ekf is not None else world.state[7])
             u = np.asarray(controller.step(t, xh.copy()), dtype=float)
             times.append(time.perf_counter() - c0)
             if u.shape != (2,) or not np.all(np.isfinite(u)):

@@ -209,6 +209,11 @@ class MPCController:
         return np.asarray(self.mpc.step(float(t), np.asarray(x_hat, float)), float)
 
     @property
+    def needs_depth(self) -> bool:
+        """True when the MPC has a depth limit: the loop then appends the depth to ``x_hat``."""
+        return getattr(self.mpc, "depth_max", None) is not None
+
+    @property
     def plan(self):
         """The MPC's latest plan ``(t, X, U)``, or None."""
         return getattr(self.mpc, "plan", None)

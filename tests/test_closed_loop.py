@@ -497,3 +497,15 @@ def test_mpc_that_predicts_over_a_one_cycle_delay_still_reaches_the_climb(shallo
           f"{max(m['max_abs_alpha_deg'] for m in aware):.2f} deg; blind peak |alpha| {blind['max_abs_alpha_deg']:.2f} deg")
     assert all(m["success"] and m["time_beyond_margin_s"] == 0.0 for m in aware)
     assert not blind["success"] and blind["max_abs_alpha_deg"] > max(m["max_abs_alpha_deg"] for m in aware)
+
+
+def test_a_depth_limited_mpc_keeps_the_limit_in_the_loop(shallow, make_mpc):
+    """The loop hands a depth-limited MPC the filter's depth too; the true dive stops short of it."""
+    free = run_closed_loop(shallow, make_mpc(), seed=3)
+    limit = shallow.run.z0 + 0.6 * free.metrics()["depth_overshoot_m"]
+    r = run_closed_loop(shallow, make_mpc(depth_max=limit), seed=3)
+    m = r.metrics()
+    print(f"\ndepth limit {limit:.2f} m: deepest {r.position[:, 1].max():.3f} m (free {free.position[:, 1].max():.3f} m), "
+          f"success {m['success']}")
+    assert r.position[:, 1].max() <= limit + 0.05 < free.position[:, 1].max()
+    assert m["success"]

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from glidermpc.models import PointMassModel, RigidBodyModel
+from glidermpc.models.depth import WithDepth
 from glidermpc.params import SLOCUM_REPORT, GliderParams
 from glidermpc.steady import TABLE1, steady_control, steady_glide, steady_state
 
@@ -15,6 +16,10 @@ MODELS = {
     "rigid_body_equal": RigidBodyModel(SLOCUM_REPORT.equal_mass()),
     "rigid_body_conventional": RigidBodyModel(SLOCUM_REPORT.replace(pitch_damping="conventional")),
 }
+
+#: Models whose Jacobians are checked: the vehicles, and both with the depth appended.
+JACOBIAN_MODELS = {**MODELS, "point_mass_depth": WithDepth(PointMassModel()),
+                   "rigid_body_depth": WithDepth(RigidBodyModel())}
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 
@@ -36,11 +41,11 @@ def _central(model, x, u):
     return A, B
 
 
-@pytest.mark.parametrize("name", sorted(MODELS))
+@pytest.mark.parametrize("name", sorted(JACOBIAN_MODELS))
 @settings(max_examples=40, deadline=None)
-@given(draws=st.lists(unit, min_size=8, max_size=8))
+@given(draws=st.lists(unit, min_size=9, max_size=9))
 def test_jacobians_match_central_differences(name, draws):
-    model = MODELS[name]
+    model = JACOBIAN_MODELS[name]
     x, u = _point(model, draws)
     A, B = model.jacobians(x, u)
     An, Bn = _central(model, x, u)
@@ -170,3 +175,19 @@ def test_printed_and_conventional_pitch_damping():
     assert osc.real.max() > 0 and 2 * np.pi / np.abs(osc.imag).max() == pytest.approx(5.7, abs=0.3)
     A, _ = MODELS["rigid_body"].jacobians(x, [0, 0])
     assert np.linalg.eigvals(A[:4, :4]).real.max() < 1e-9
+
+
+@pytest.mark.parametrize("name", ["point_mass", "rigid_body"])
+def test_depth_state_follows_the_position_rates(name):
+    base = MODELS[name]
+    model = WithDepth(base)
+    rng = np.random.default_rng(4)
+    X = base.x_scale * rng.uniform(-1, 1, (5, base.n_x))
+    X[:, base.speed_index] = rng.uniform(0.3, 1.5, 5)
+    U = base.u_scale * rng.uniform(-1, 1, (5, base.n_u))
+    Xz = np.column_stack([X, rng.uniform(0, 100, 5)])
+    f = model.f(Xz, U)
+    np.testing.assert_allclose(f[:, :-1], base.f(X, U), rtol=0, atol=0)
+    np.testing.assert_allclose(f[:, -1], base.position_rates(X)[:, 1], rtol=1e-14, atol=1e-15)
+    # a dive (gamma < 0) goes deeper
+    assert np.all(np.sign(f[:, -1]) == -np.sign(base.flight_path_angle(X)))

@@ -168,6 +168,11 @@ class Model:
         """
         raise NotImplementedError
 
+    def flight_path_angle_gradient(self) -> np.ndarray:
+        """d gamma / dx, shape ``(n_x,)``: gamma is linear in the state for every model here.
+        """
+        raise NotImplementedError
+
     def position_rates(self, x):
         """Rates of range and depth, ``(dx/dt, dz/dt)`` [m/s], depth positive down.
 

@@ -78,6 +78,10 @@ class PointMassModel(Model):
         """
         return np.asarray(x, dtype=float)[..., 1]
 
+    def flight_path_angle_gradient(self) -> np.ndarray:
+        """d gamma / dx: 1 on gamma."""
+        return np.array([0.0, 1.0, 0.0])
+
     def net_weight(self, x):
         """Net weight W = Wt m [N].
 

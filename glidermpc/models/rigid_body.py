@@ -127,6 +127,12 @@ class RigidBodyModel(Model):
         x = np.asarray(x, dtype=float)
         return x[..., 2] - x[..., 1]
 
+    def flight_path_angle_gradient(self) -> np.ndarray:
+        """d gamma / dx: +1 on theta, -1 on alpha."""
+        g = np.zeros(6)
+        g[2], g[1] = 1.0, -1.0
+        return g
+
     def net_weight(self, x):
         """Net weight W [N]: the state's fifth component.
 

@@ -234,7 +234,8 @@ class MPCController:
         self.mpc.inject_failure(n=n)
 
 
-def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settings=None, delay_cycles: int = 0):
+def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settings=None, delay_cycles: int = 0,
+                    depth_max=None):
     """Build a controller by name for a scenario.
 
     Parameters
@@ -254,6 +255,8 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
         delay_cycles=delay_cycles)``. Its cycle must be the scenario's.
     delay_cycles : int
         The loop's command delay in cycles, which the default MPC predicts over.
+    depth_max : float, optional
+        Depth limit [m, positive down] of the default MPC.
 
     Returns
     -------
@@ -275,7 +278,8 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
     from glidermpc.mpc import MPC, MPCSettings
 
     settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle,
-                                                                         delay_cycles=delay_cycles)
+                                                                         delay_cycles=delay_cycles,
+                                                                         depth_max=depth_max)
     if abs(settings.cycle - scenario.run.cycle) > 1e-12:
         raise ValueError(f"mpc_settings.cycle = {settings.cycle!r} s must be the scenario's cycle "
                          f"{scenario.run.cycle!r} s (the plan's first interval is the held command)")

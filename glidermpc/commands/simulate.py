@@ -31,6 +31,8 @@ def register(sub):
     p.add_argument("--intervals", type=intervals, default=60, help="intervals of the offline plan (default 60)")
     p.add_argument("--perfect-estimate", action="store_true", help="hand the controller the true state (no EKF)")
     p.add_argument("--calm", action="store_true", help="switch sensor noise and ocean disturbances off")
+    p.add_argument("--depth-max-m", type=positive("--depth-max-m"), default=None,
+                   help="MPC: deepest allowed depth [m, positive down] (default none)")
     p.add_argument("--delay-cycles", type=integer("--delay-cycles", 0), default=0,
                    help="cycles before a computed command acts (default 0: from the instant it is computed)")
     p.add_argument("--ekf-q-bw-scale", type=positive("--ekf-q-bw-scale"), default=1.0,
@@ -134,7 +136,7 @@ def run(args) -> int:
         schedule = offline_schedule(scenario, problem=problem)
         print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)")
     ctrl = make_controller(args.controller, scenario, schedule=schedule, problem=problem,
-                           delay_cycles=args.delay_cycles)
+                           delay_cycles=args.delay_cycles, depth_max=args.depth_max_m)
     result = run_closed_loop(scenario, ctrl, seed=args.seed, estimator="perfect" if args.perfect_estimate else "ekf",
                              calm=args.calm, delay_cycles=args.delay_cycles, reference=schedule,
                              ekf_overrides={"q_bW": f"scale:{args.ekf_q_bw_scale!r}"})

@@ -20,19 +20,34 @@ def pullup(tf=30.0, r_alpha=100.0, fixed_pump=False, N=100, solver="osqp", inter
     return _cache[key]
 
 
-@pytest.mark.parametrize("tf,r_alpha,fixed", [(30, 100, False), (40, 100, False), (50, 100, False),
-                                               (60, 100, False), (30, 10, False), (30, 100, True)])
+REPORT_CASES = [(30, 100, False), (40, 100, False), (50, 100, False), (60, 100, False), (30, 10, False),
+                (30, 1, False), (60, 1, False), (60, 10, False), (30, 100, True), (60, 100, True)]
+
+
+@pytest.mark.parametrize("tf,r_alpha,fixed", REPORT_CASES)
 def test_report_cases_converge_within_30_iterations(tf, r_alpha, fixed):
     s = pullup(tf, r_alpha, fixed)
     assert s.status == "converged", s.message
     assert s.iterations <= 30
+    assert s.attempts[0]["shape"] == "dive-then-climb" and len(s.attempts) == 1   # from its first start
+
+
+@pytest.mark.parametrize("tf,r_alpha,fixed", [(30, 10, False), (30, 1, False), (30, 100, True), (60, 100, True)])
+def test_the_straight_line_start_converges_where_it_reaches_a_minimum(tf, r_alpha, fixed):
+    # from a straight line the long-horizon weight-100 cases crawl in a worse basin (no test);
+    # these converge, to the same optimum as the default start
+    s = solve_pullup(report_problem(tf=tf, r_alpha=r_alpha, fixed_pump=fixed), strategy="straight", fly_out=False)
+    assert s.status == "converged" and s.iterations <= 30
+    assert s.cost == pytest.approx(pullup(tf, r_alpha, fixed).cost, rel=1e-6)
 
 
 def test_small_alpha_weight_case_converges():
-    # Ralpha = 1 converges to the same cost as an exact-Hessian NLP solver, but only linearly
+    # Ralpha = 1: the exact-Hessian NLP solver's cost, superlinearly now that the Lagrangian's
+    # curvature enters the QP whole (it took 60 iterations with the curvature clipped convex)
     s = pullup(30, 1.0)
     assert s.status == "converged", s.message
     assert s.cost == pytest.approx(0.1278893, rel=1e-4)
+    assert s.iterations <= 15
 
 
 def test_report_cost_matches_an_independent_nlp_solution():

@@ -221,10 +221,7 @@ def rigid_body_problem_from_args(args):
 def problem_from_args(args):
     """The pull-up problem of ``--model`` (point mass by default) that the flags describe.
 
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed flags.
+    ``args`` holds the parsed flags.
     """
     if getattr(args, "model", "point-mass") == "rigid-body":
         return rigid_body_problem_from_args(args)

@@ -9,13 +9,7 @@ __all__ = ["register", "run"]
 
 
 def register(sub):
-    """Add the ``baseline`` parser.
-
-    Parameters
-    ----------
-    sub : argparse subparsers
-        Where to add it.
-    """
+    """Add the ``baseline`` parser to the argparse subparsers ``sub``."""
     bl = sub.add_parser("baseline", help="the report's fixed cg shift at half time, flown to tf (rigid body)")
     bl.add_argument("--window", type=positive("--window"), required=True,
                     help="length of the Xcm shift [s], centred at tf/2")
@@ -27,13 +21,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    """Fly the baseline, print its terminal errors, write the files; exit code.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed flags.
-    """
+    """Fly the baseline, print its terminal errors, write the files; exit code. ``args``: the parsed flags."""
     from ..rigid_pullup import fixed_shift_baseline
     from ._args import rigid_body_problem_from_args
 

@@ -10,13 +10,7 @@ __all__ = ["register", "run"]
 
 
 def register(sub):
-    """Add the ``pullup`` parser.
-
-    Parameters
-    ----------
-    sub : argparse subparsers
-        Where to add it.
-    """
+    """Add the ``pullup`` parser to the argparse subparsers ``sub``."""
     pu = sub.add_parser("pullup", help="the optimal open-loop pull-up by SCP")
     add_point_mass_problem_flags(pu)
     add_rigid_body_problem_flags(pu)
@@ -34,10 +28,7 @@ def register(sub):
 def run(args) -> int:
     """Solve, print the summary, write the files; exit code (1 infeasible, 3 not converged).
 
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed flags.
+    ``args`` holds the parsed flags.
     """
     from ..discretize import MultipleShooting
     from ..pullup import default_settings, solve_pullup

@@ -13,13 +13,7 @@ CONTROLLER_CHOICES = ("mpc", "open-loop", "slocum-pd")
 
 
 def register(sub):
-    """Add the ``simulate`` parser.
-
-    Parameters
-    ----------
-    sub : argparse subparsers
-        Where to add it.
-    """
+    """Add the ``simulate`` parser to the argparse subparsers ``sub``."""
     p = sub.add_parser("simulate", help="fly a pull-up closed loop (plant, sensors, EKF, controller, actuators)")
     p.add_argument("--scenario", default="slocum-shallow",
                    help="a shipped scenario name (report, slocum-shallow, slocum-pycnocline) or a .toml file "

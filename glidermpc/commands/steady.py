@@ -10,13 +10,7 @@ __all__ = ["register", "run"]
 
 
 def register(sub):
-    """Add the ``steady`` parser.
-
-    Parameters
-    ----------
-    sub : argparse subparsers
-        Where to add it.
-    """
+    """Add the ``steady`` parser to the argparse subparsers ``sub``."""
     st = sub.add_parser("steady", help="steady glides of both models (report fig. 2 and Table 1)")
     st.add_argument("--v", type=positive("--v"), default=0.77, help="speed through water [m/s] (default 0.77)")
     st.add_argument("--alpha-deg", type=finite("--alpha-deg"), default=4.3,
@@ -26,13 +20,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    """Print the steady glides; exit code.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed flags.
-    """
+    """Print the steady glides; exit code. ``args``: the parsed flags."""
     from ..models import PointMassModel, RigidBodyModel
     from ..params import SLOCUM_REPORT
     from ..steady import steady_glide

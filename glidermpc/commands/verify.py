@@ -9,18 +9,13 @@ __all__ = ["register", "run"]
 
 
 def register(sub):
-    """Add the ``verify`` parser.
-
-    Parameters
-    ----------
-    sub : argparse subparsers
-        Where to add it.
-    """
+    """Add the ``verify`` parser to the argparse subparsers ``sub``."""
     p = sub.add_parser("verify", help="solve by SCP, indirect, indirect shooting, direct shooting and "
                                       "pseudospectral methods; compare and certify")
     add_point_mass_problem_flags(p)
     p.add_argument("--strategy", default="auto", help="SCP initial guess: auto, dive-then-climb, straight, multistart")
-    p.add_argument("--max-iterations", type=integer("--max-iterations", 1), default=100, help="SCP iteration limit (default 100)")
+    p.add_argument("--max-iterations", type=integer("--max-iterations", 1), default=100,
+                   help="SCP iteration limit (default 100)")
     p.add_argument("--lgl-nodes", type=integer("--lgl-nodes", 2), default=None,
                    help="pseudospectral nodes (default intervals + 1, rounded to whole segments)")
     p.add_argument("--lgl-segments", type=integer("--lgl-segments", 1), default=None,

@@ -17,7 +17,7 @@ from .problem import OptimalControlProblem
 from .schedule import Schedule
 from .scp import SCPSettings, SCPSolver, SCPStatus
 
-__all__ = ["report_problem", "solve_pullup", "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC",
+__all__ = ["report_problem", "solve_pullup", "shortest_feasible_tf", "rate_limit_time", "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC",
            "RIGID_SCP_DEFAULTS", "default_settings", "guess_for_shape"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
@@ -248,3 +248,95 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if fly_out:
         sched.fly_out()
     return sched
+
+
+def rate_limit_time(problem: OptimalControlProblem) -> float:
+    """A lower bound on tf from the actuators' rate limits [s].
+
+    A state that only integrates one control (dW/dt = UW, dXcm/dt = UX: the pump and the
+    battery) cannot cover its change from x0 to xf faster than that control's bound allows.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem; its ``u_lo``/``u_hi`` hold the rate limits.
+    """
+    model = problem.model
+    u0 = np.zeros(model.n_u)
+    A, B = model.jacobians(problem.x0, u0)
+    bound = 0.0
+    for j in range(model.n_u):
+        rate = min(abs(problem.u_lo[j]), abs(problem.u_hi[j]))
+        for i in np.flatnonzero(B[:, j]):
+            integrator = B[i, j] == 1.0 and np.count_nonzero(B[i]) == 1 and not np.any(A[i])
+            if integrator and np.isfinite(rate) and rate > 0:
+                bound = max(bound, abs(problem.xf[i] - problem.x0[i]) / rate)
+    return float(bound)
+
+
+def shortest_feasible_tf(make_problem, tf_hi: float, tf_lo: float | None = None, tol: float = 0.25,
+                         progress=None, **solve_options) -> dict:
+    """The shortest final time whose pull-up converges, by bisection (actuator sizing: what tf can
+    this pump and this battery do?).
+
+    Feasibility is taken as monotone in tf (a longer manoeuvre needs less actuator rate). Each
+    trial is a full :func:`solve_pullup`; an infeasible verdict is quick (the penalty stops
+    shrinking the violation), a trial that does not converge counts as not feasible.
+
+    Parameters
+    ----------
+    make_problem : callable
+        ``make_problem(tf) -> OptimalControlProblem``.
+    tf_hi : float
+        A time at which the problem converges [s], > 0 (the report's cases: 30-60 s).
+    tf_lo : float, optional
+        A time too short [s]; default :func:`rate_limit_time` of ``make_problem(tf_hi)`` (or
+        ``tol`` when no rate is bounded).
+    tol : float
+        Width of the final bracket [s], > 0.
+    progress : callable, optional
+        Called with a one-line message after each trial.
+    **solve_options
+        Passed to :func:`solve_pullup` (``strategy``, ``solver``, ``settings``, ...).
+
+    Returns
+    -------
+    dict
+        ``status`` ("found"; "at_rate_limit" when ``tf_lo`` itself converges, an actuator then
+        running flat out; "infeasible" when even ``tf_hi`` fails), ``tf`` [s] (the shortest
+        converged time, or None), ``bracket`` (longest failed, shortest converged) [s],
+        ``schedule`` (at ``tf``, flown out; None when infeasible) and ``trials``.
+    """
+    for name, v in (("tf_hi", tf_hi), ("tol", tol)) + ((("tf_lo", tf_lo),) if tf_lo is not None else ()):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} must be a finite number of seconds > 0, got {v!r}")
+    trials = []
+
+    def attempt(tf):
+        sched = solve_pullup(make_problem(float(tf)), fly_out=False, **solve_options)
+        trials.append({"tf": float(tf), "status": sched.status, "cost": sched.cost})
+        if progress is not None:
+            progress(f"tf = {tf:8.3f} s: {sched.status}")
+        return sched if sched.status == "converged" else None
+
+    if tf_lo is None:
+        tf_lo = max(rate_limit_time(make_problem(float(tf_hi))), tol)
+    if tf_hi <= tf_lo:
+        raise ValueError(f"tf_hi must exceed tf_lo = {tf_lo:.6g} s (the rate-limit bound), got {tf_hi!r}")
+    best = attempt(tf_hi)
+    if best is None:
+        return {"status": "infeasible", "tf": None, "bracket": (tf_hi, None), "schedule": None, "trials": trials}
+    lo, hi = float(tf_lo), float(tf_hi)
+    low = attempt(lo)
+    if low is not None:
+        low.fly_out()
+        return {"status": "at_rate_limit", "tf": lo, "bracket": (None, lo), "schedule": low, "trials": trials}
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        sched = attempt(mid)
+        if sched is None:
+            lo = mid
+        else:
+            hi, best = mid, sched
+    best.fly_out()
+    return {"status": "found", "tf": hi, "bracket": (lo, hi), "schedule": best, "trials": trials}

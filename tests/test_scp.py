@@ -146,3 +146,33 @@ def test_unknown_fixed_control_and_strategy_raise():
         OptimalControlProblem(prob.model, 30.0, prob.x0, prob.xf, fixed_controls={"pump": 0.0})
     with pytest.raises(ValueError, match="strategy"):
         solve_pullup(prob, strategy="psychic")
+
+
+def test_shortest_tf_brackets_the_actuators_limit():
+    """Actuator sizing: with the pump at 40 cc/s the constant rate itself is the limit (alpha does
+    the rest), so the rate-limit bound converges; with slocum-shallow's battery and pump the
+    shortest converged pull-up lies inside a bracket whose lower end fails."""
+    from glidermpc.pullup import rate_limit_time, shortest_feasible_tf
+
+    U = float(U_from_pump_rate_ccps(40.0))
+    r = shortest_feasible_tf(lambda tf: report_problem(tf=tf, pump_max=U, N=50), 40.0)
+    assert r["status"] == "at_rate_limit" and r["tf"] == pytest.approx(0.248 / U, rel=1e-12)
+    err = r["schedule"].flyout["target_error"]
+    assert abs(err["V"]) < 1e-6 and abs(err["Wt"]) < 1e-8
+    assert rate_limit_time(report_problem()) == 0.0                      # nothing bounded
+    with pytest.raises(ValueError):
+        shortest_feasible_tf(lambda tf: report_problem(tf=tf), 0.0)
+
+
+def test_shortest_tf_of_slocum_shallow_lies_in_a_converged_over_failed_bracket():
+    from glidermpc.pullup import shortest_feasible_tf
+    from sim.planning import offline_problem
+    from sim.scenario import load_scenario
+
+    sc = load_scenario("slocum-shallow")
+    r = shortest_feasible_tf(lambda tf: offline_problem(sc, N=20, tf=tf), 60.0, tol=2.0, strategy="straight")
+    assert r["status"] == "found"
+    lo, hi = r["bracket"]
+    assert hi - lo <= 2.0 and r["tf"] == hi and r["schedule"].status == "converged"
+    status = {tr["tf"]: tr["status"] for tr in r["trials"]}
+    assert status[lo] != "converged" and 10.0 < lo < hi < 40.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 import sys
 
-from ._args import add_point_mass_problem_flags, add_rigid_body_problem_flags, problem_from_args
+from ._args import add_point_mass_problem_flags, add_rigid_body_problem_flags, positive, problem_from_args
 
 __all__ = ["register", "run"]
 
@@ -18,6 +18,11 @@ def register(sub):
     pu.add_argument("--strategy", default="auto",
                     help="initial guess: auto, multistart, straight; point mass also dive-then-climb, rigid body "
                          "also point-mass (the 3-state optimum mapped)")
+    pu.add_argument("--shortest-tf", action="store_true",
+                    help="actuator sizing: bisect for the shortest tf that converges under the bounds "
+                         "(from the rate-limit bound up to --tf, which must converge), then solve there")
+    pu.add_argument("--tf-tol", type=positive("--tf-tol"), default=0.25,
+                    help="with --shortest-tf: width of the final bracket [s] (default 0.25)")
     pu.add_argument("--verbose", action="store_true", help="print the SCP iteration table")
     pu.add_argument("--json", metavar="PATH", help="write the schedule as JSON")
     pu.add_argument("--csv", metavar="PATH", help="write the schedule as CSV (units in column names)")
@@ -31,12 +36,34 @@ def run(args) -> int:
     ``args`` holds the parsed flags.
     """
     from ..discretize import MultipleShooting
-    from ..pullup import default_settings, solve_pullup
+    from ..pullup import default_settings, shortest_feasible_tf, solve_pullup
 
     problem = problem_from_args(args)
-    sched = solve_pullup(problem, strategy=args.strategy, solver=args.solver,
-                         transcription=MultipleShooting(args.interpolation),
-                         settings=default_settings(problem, verbose=args.verbose))
+    options = dict(strategy=args.strategy, solver=args.solver, transcription=MultipleShooting(args.interpolation),
+                   settings=default_settings(problem, verbose=args.verbose))
+    if args.shortest_tf:
+        import argparse
+
+        def at(tf):
+            return problem_from_args(argparse.Namespace(**{**vars(args), "tf": tf}))
+
+        found = shortest_feasible_tf(at, problem.tf, tol=args.tf_tol, progress=lambda m: print(f"  {m}"),
+                                     **options)
+        if found["status"] == "infeasible":
+            print(f"glidermpc pullup: --shortest-tf: even tf = {problem.tf:g} s does not converge; "
+                  f"raise --tf or relax the bounds", file=sys.stderr)
+            return 1
+        if found["status"] == "at_rate_limit":
+            note = " (an actuator runs flat out: the rate-limit bound)"
+        else:
+            below = [tr["status"] for tr in found["trials"] if tr["tf"] < found["tf"]]
+            kinds = ", ".join(f"{below.count(k)} {k}" for k in sorted(set(below)))
+            note = f" (bracket {found['bracket'][0]:.3f}..{found['bracket'][1]:.3f} s; shorter trials: {kinds})"
+        print(f"shortest converged tf {found['tf']:.3f} s{note}")
+        problem = at(found["tf"])
+        sched = found["schedule"]
+    else:
+        sched = solve_pullup(problem, **options)
     print(f"status      {sched.status}: {sched.message}")
     print(f"cost        {sched.cost:.6g}   (fixed part {sched.cost_fixed:.6g})")
     print(f"iterations  {sched.iterations}   time {sched.solve_time_s * 1e3:.0f} ms   guess {sched.strategy}")

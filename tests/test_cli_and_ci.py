@@ -83,3 +83,13 @@ def test_pullup_plot(tmp_path):
     png = tmp_path / "p.png"
     assert main(["pullup", "--intervals", "40", "--plot", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_shortest_tf_flag_finds_the_rate_limit_and_writes_its_schedule(tmp_path, capsys):
+    out = tmp_path / "short.json"
+    rc = main(["pullup", "--shortest-tf", "--pump-max-ccps", "40", "--tf", "40", "--intervals", "50",
+               "--json", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "shortest converged tf 30.770 s" in text and "flat out" in text
+    data = json.loads(out.read_text())
+    assert data["t"][-1] == pytest.approx(30.7696, abs=1e-3) and data["status"] == "converged"

@@ -49,6 +49,10 @@ class SCPSettings:
         Factors applied to the radius.
     penalty : float
         Initial weight of the L1 penalty on scaled defects.
+    penalty_dual_factor : float
+        After each accepted step the weight is raised, if need be, to this multiple of the
+        largest defect multiplier of the QP: just above what makes the L1 penalty exact. A
+        weight far above it makes the merit all defect, and the steps crawl.
     penalty_max : float
         Largest penalty before a problem is called infeasible.
     tol_step : float
@@ -79,7 +83,8 @@ class SCPSettings:
     rho_grow: float = 0.75       # above this ratio, with the step on the boundary, the radius grows
     shrink: float = 0.5          # radius factor on shrinking
     grow: float = 2.0            # radius factor on growing
-    penalty: float = 1e3         # L1 weight on scaled defects, per unit of normalised cost
+    penalty: float = 100.0       # initial L1 weight on scaled defects, per unit of normalised cost
+    penalty_dual_factor: float = 2.0  # keep the L1 weight >= this times the largest defect multiplier
     penalty_max: float = 1e9     # largest penalty before a problem is called infeasible
     tol_step: float = 1e-6       # convergence: inf-norm of the scaled step
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
@@ -423,6 +428,9 @@ class SCPSolver:
             self.merit = self._merit(self.z, self.c)
             self._warm = (sol.x, sol.y)
             self.duals = sol.y[:self.qp.n_c] / self.qp.c_scale
+            needed = s.penalty_dual_factor * float(np.abs(sol.y[:self.qp.n_c]).max(initial=0.0))
+            if self.penalty < needed:
+                self._set_penalty(min(needed, s.penalty_max))
             self._last_virtual = float(np.abs(nu).max()) if nu.size else 0.0
             cnt.accepted += 1
         else:

@@ -55,12 +55,16 @@ def test_terminal_box_transversality():
     prob = report_problem(tf=30.0).replace(xf_tol=[0.0, math.radians(3.0), 0.0])
     s = solve_pullup(prob)
     assert s.status == "converged", s.message
-    # the climb ends at the steep edge of its box: a free gamma(tf) would save cost there
-    assert math.degrees(s.X[-1, 1]) == pytest.approx(12.7 + 3.0, abs=1e-6)
+    # the climb ends on an edge of its box (a free gamma(tf) would go further: measured, the
+    # shallow edge, 9.7 deg, at J = 0.40939 against 0.41242 on the steep one), cheaper than the
+    # fixed end
+    edge = math.degrees(s.X[-1, 1]) - 12.7
+    assert abs(abs(edge) - 3.0) < 1e-6
+    assert s.cost < solve_pullup(report_problem(tf=30.0)).cost
     c = certify_schedule(s)
     assert c.passed, c.summary()
     t, lam = scp_costates(s)
-    assert lam[-1, 1] > 0                       # the sign the upper edge needs
+    assert lam[-1, 1] * edge > 0                # the sign that edge needs
     bad = lam.copy()
     bad[-1, 1] = -lam[-1, 1]
     assert "transversality" in certify(prob, t, s.X, s.control_at(t), bad).failures

@@ -574,9 +574,14 @@ def solve_indirect_shooting(problem, lam0_guess, *, rtol=1e-10, atol=1e-12, xtol
     cost = float(Y[6, -1] + Y[7, -1])
     cost_fixed = float(sum(Y[6 + j, -1] for j in pm.fixed))
     bc = pm.bc_residual(Y[:6, 0], Y[:6, -1])
-    ok = bool(r.success) and s.status == 0 and bool(np.all(np.abs(bc[3:]) < 1e-6)) and s.t[-1] == pm.tf
+    met = s.status == 0 and s.t[-1] == pm.tf and bool(np.all(np.abs(bc[3:]) < 1e-6))
+    # MINPACK's "no progress" at a residual that is integrator noise is a solution, not a failure
+    stalled_at_noise = not r.success and met and float(np.abs(r.fun).max()) < 1e-8
+    ok = (bool(r.success) or stalled_at_noise) and met
+    message = str(r.message) if not stalled_at_noise else \
+        f"terminal conditions met to {float(np.abs(r.fun).max()):.1e} (the root finder stalled at the integrator's noise)"
     return VerifyResult(
-        method="indirect_shooting", status=0 if ok else 1, success=ok, message=str(r.message),
+        method="indirect_shooting", status=0 if ok else 1, success=ok, message=message,
         t=tt, x=Y[:3].T.copy(), lam=Y[3:6].T.copy(), u=u.T.copy(), cost=cost,
         cost_fixed=cost_fixed, solve_time_s=elapsed, iterations=-1, nfev=int(counter["nfev"]),
         info={"lam0": lam0, "bc_residual": bc, "root": r})

@@ -42,9 +42,11 @@ RIGID_STRATEGIES = {
     "multistart": ("point-mass", "straight", "point-mass-quick"),  # keep the best
 }
 
-#: SCP settings for the rigid body when none are given. From the mapped guess the default L1
-#: penalty (1e3) sits for about 30 iterations on a point that trades a defect for cost before
-#: the engine raises it; starting at 1e4 halves the iterations (79 -> 40) to the same optimum.
+#: SCP settings for the rigid body with the pump held, when none are given. Its cost (the
+#: battery's UX^2 alone) is tiny against the defects' multipliers, and an L1 weight that starts
+#: low and follows them takes 76-88 iterations on the report's cases; starting at 1e4 takes
+#: 6-10, to the same optima. With the pump free the engine's default (100) is the better start:
+#: 10 iterations to J = 1.7749e-05, where 1e4 took 29 to a worse local optimum (6.0318e-05).
 RIGID_SCP_DEFAULTS = {"penalty": 1e4}
 
 
@@ -54,11 +56,12 @@ def default_settings(problem, **overrides) -> SCPSettings:
     Parameters
     ----------
     problem : OptimalControlProblem
-        The problem (its model chooses the defaults: :data:`RIGID_SCP_DEFAULTS` for the rigid body).
+        The problem (:data:`RIGID_SCP_DEFAULTS` for the rigid body with its pump held).
     **overrides
         Further :class:`~glidermpc.scp.SCPSettings` fields (for example ``verbose=True``).
     """
-    base = dict(RIGID_SCP_DEFAULTS) if isinstance(problem.model, RigidBodyModel) else {}
+    rigid_fixed_pump = isinstance(problem.model, RigidBodyModel) and bool(problem.fixed_controls)
+    base = dict(RIGID_SCP_DEFAULTS) if rigid_fixed_pump else {}
     base.update(overrides)
     return SCPSettings(**base)
 

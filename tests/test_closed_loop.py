@@ -509,3 +509,15 @@ def test_a_depth_limited_mpc_keeps_the_limit_in_the_loop(shallow, make_mpc):
           f"success {m['success']}")
     assert r.position[:, 1].max() <= limit + 0.05 < free.position[:, 1].max()
     assert m["success"]
+
+
+def test_simulate_cli_mpc_with_a_depth_limit(tmp_path, capsys):
+    from glidermpc.cli import main
+
+    j = tmp_path / "m.json"
+    code = main(["simulate", "--controller", "mpc", "--seed", "3", "--intervals", "30", "--depth-max-m", "20.35",
+                 "--json", str(j)])
+    data = json.loads(j.read_text())
+    assert code == 0 and data["success"]
+    assert data["depth_overshoot_m"] < 0.35 + 0.05              # z0 = 20 m
+    assert data["mpc_step_time_s"]["median"] > 0 and data["fallbacks"] == 0

@@ -27,13 +27,7 @@ def main(outdir="figures", seed=None):
     problem = offline_problem(sc)
     sched = offline_schedule(sc, problem=problem)
     print(f"offline plan: {sched.status} ({sched.message}), {sched.solve_time_s:.1f} s")
-    names = ["open-loop"]
-    try:
-        import glidermpc.mpc  # noqa: F401
-
-        names.insert(0, "mpc")
-    except ImportError:
-        print("glidermpc.mpc is not available: flying the open-loop replay only")
+    names = ["mpc", "open-loop"]
     for name in names:
         ctrl = make_controller(name, sc, schedule=sched, problem=problem)
         res = run_closed_loop(sc, ctrl, seed=seed, reference=sched)

@@ -26,11 +26,6 @@ def main(outdir="figures", n_seeds=50, scenario="slocum-shallow", q_bw_scale=1.0
     out.mkdir(parents=True, exist_ok=True)
     sc = load_scenario(scenario)
     names = list(CONTROLLERS)
-    try:
-        import glidermpc.mpc  # noqa: F401
-    except ImportError:
-        print("glidermpc.mpc is not available: comparing the two baselines only")
-        names.remove("mpc")
     camp = run_campaign(sc, controllers=names, seeds=range(int(n_seeds)), progress=True,
                         ekf_overrides={"q_bW": f"scale:{float(q_bw_scale)!r}"})
     print(format_summary(camp))

@@ -28,7 +28,7 @@ to its previous plan, shifted by one cycle, and counts and logs the fallback.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 

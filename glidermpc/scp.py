@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -386,7 +386,6 @@ class SCPSolver:
         data = self.qp.data(self.z, c, jac, self.radius, curvature)
         t2 = time.perf_counter()
         sol = self.backend.solve(data, self._warm)
-        t3 = time.perf_counter()
         cnt = self.counters
         cnt.iterations += 1
         cnt.linearize_s += t1 - t0

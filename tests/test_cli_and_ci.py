@@ -2,7 +2,6 @@
 import csv
 import importlib.util
 import json
-import math
 import pathlib
 
 import pytest

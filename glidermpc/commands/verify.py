@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from ._args import add_point_mass_problem_flags, integer, intervals, point_mass_problem
+from ._args import add_point_mass_problem_flags, integer, point_mass_problem
 
 __all__ = ["register", "run"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import SLOCUM_REPORT, GliderParams
-from .base import Model, as_batch
+from .base import Model
 
 __all__ = ["PointMassModel"]
 

@@ -92,3 +92,10 @@ def test_shortest_tf_flag_finds_the_rate_limit_and_writes_its_schedule(tmp_path,
     assert rc == 0 and "shortest converged tf 30.770 s" in text and "flat out" in text
     data = json.loads(out.read_text())
     assert data["t"][-1] == pytest.approx(30.7696, abs=1e-3) and data["status"] == "converged"
+
+
+def test_pullup_says_when_the_schedule_outruns_a_slocum_pump(capsys):
+    assert main(["pullup"]) == 0
+    assert "beyond a Slocum shallow pump" in capsys.readouterr().out       # the report's case: ~95 cc/s
+    assert main(["pullup", "--tf", "40", "--pump-max-ccps", "40"]) == 0
+    assert "beyond a Slocum shallow pump" not in capsys.readouterr().out

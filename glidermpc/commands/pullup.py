@@ -8,6 +8,10 @@ from ._args import add_point_mass_problem_flags, add_rigid_body_problem_flags, p
 
 __all__ = ["register", "run"]
 
+#: A Slocum shallow pump's rate [cc/s]: measured about 39 median, 47 at most on a 100 m pump
+#: (REALISM.md); a schedule faster than this cannot be flown by one.
+SLOCUM_PUMP_CCPS = 40.0
+
 
 def register(sub):
     """Add the ``pullup`` parser to the argparse subparsers ``sub``."""
@@ -98,8 +102,10 @@ def _summary_point_mass(sched):
     X = sched.X
     u = sched.control_at(sched.t)
     err = sched.flyout.get("target_error", {})
+    peak_pump = float(abs(pump_rate_ccps_from_U(u[:, 1])).max())
     print(f"peak |alpha| {math.degrees(abs(u[:, 0]).max()):.3f} deg   peak |pump| "
-          f"{abs(pump_rate_ccps_from_U(u[:, 1])).max():.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
+          f"{peak_pump:.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
+    _pump_note(peak_pump)
     if err:
         print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
               f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")
@@ -114,9 +120,18 @@ def _summary_rigid(sched):
     err = sched.flyout.get("target_error", {})
     print(f"peak |alpha| {math.degrees(abs(X[:, 1]).max()):.3f} deg   peak |Xcm rate| "
           f"{abs(u[:, 0]).max() * 1e3:.3f} mm/s   Xcm {X[:, 5].min() * 100:.3f}..{X[:, 5].max() * 100:.3f} cm")
-    print(f"peak |pump| {abs(pump_rate_ccps_from_UW(u[:, 1], p)).max():.1f} cc/s   "
+    peak_pump = float(abs(pump_rate_ccps_from_UW(u[:, 1], p)).max())
+    print(f"peak |pump| {peak_pump:.1f} cc/s   "
           f"V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
+    _pump_note(peak_pump)
     if err:
         print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
               f"alpha {math.degrees(err['alpha']):+.2e} deg, theta {math.degrees(err['theta']):+.2e} deg, "
               f"q {math.degrees(err['q']):+.2e} deg/s, W {err['W']:+.2e} N, Xcm {err['Xcm'] * 1e3:+.2e} mm")
+
+
+def _pump_note(peak_pump_ccps):
+    if peak_pump_ccps > SLOCUM_PUMP_CCPS:
+        print(f"note        the peak pump rate is beyond a Slocum shallow pump (about "
+              f"{SLOCUM_PUMP_CCPS:g} cc/s): bound it with --pump-max-ccps, and --shortest-tf finds the tf "
+              f"it can fly")

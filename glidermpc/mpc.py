@@ -339,7 +339,9 @@ class MPC:
             guess = self._guess(times, x_hat)
             solver = SCPSolver(prob, guess, transcription=self.transcription, solver=self._backend,
                                settings=self._scp_settings)
-            solver.restart(guess, x0=x_hat)
+            if np.any(prob.x0 != x_hat):
+                # the problem holds x_hat moved into the bounds; the QP starts from x_hat itself
+                solver.restart(guess, x0=x_hat)
             self._solver = solver
         self._iterate(solver)
         cnt = solver.counters

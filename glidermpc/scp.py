@@ -258,37 +258,8 @@ class SCPSolver:
         self.cost = QuadraticCost(self.disc)
         self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
-        X, U = guess
-        X = np.asarray(X, dtype=float)
-        U = np.asarray(U, dtype=float)
-        if X.shape != (self.disc.n_nodes, self.disc.n_x) or U.shape != (self.disc.n_unodes, self.disc.n_u):
-            raise ValueError(f"guess must be states of shape {(self.disc.n_nodes, self.disc.n_x)} and controls "
-                             f"of shape {(self.disc.n_unodes, self.disc.n_u)}, got {X.shape} and {U.shape}")
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
-            raise ValueError("guess must be finite")
-        self.z = self.qp.project(self.disc.pack(X, U))
-        Xp = self.disc.unpack(self.z)[0]
-        if np.any(Xp[:, problem.model.speed_index] <= 0):
-            raise ValueError("guess must keep the speed V > 0 at every node")
-        self.radius = self.settings.radius0
-        self.penalty = self.settings.penalty
-        self.status = SCPStatus.RUNNING
-        self.message = "running"
-        self.history: list[IterationRecord] = []
-        self.counters = SCPCounters()
-        self.duals = None
-        self._last_virtual = np.inf
-        self._defect_at_raise = None
-        self._linearization = None
-        self._warm = None
-        self._consecutive_failures = 0
-        self._t_start = time.perf_counter()
         self.solve_time_s = 0.0
-        X, U = self.disc.unpack(self.z)
-        with np.errstate(all="ignore"):
-            self.c, jac = self.disc.constraints(X, U, jacobian=True)
-        self._linearization = (self.z, self.c, jac)
-        self.merit = self._merit(self.z, self.c)
+        self._begin(guess)
         if self.settings.verbose:
             print(format_iteration_header())
 
@@ -314,14 +285,27 @@ class SCPSolver:
             self.qp.set_initial_state(x0)
         if x_track is not None or u_track is not None:
             self.cost.set_reference(self.problem.x_track if x_track is None else x_track, u_track)
+        self._begin(guess)
+
+    def _begin(self, guess) -> None:
+        """Check and project ``guess``, reset the run's state, and integrate the starting point."""
         X, U = (np.asarray(a, dtype=float) for a in guess)
-        self.z = self.qp.project(self.disc.pack(X, U))
+        disc = self.disc
+        if X.shape != (disc.n_nodes, disc.n_x) or U.shape != (disc.n_unodes, disc.n_u):
+            raise ValueError(f"guess must be states of shape {(disc.n_nodes, disc.n_x)} and controls "
+                             f"of shape {(disc.n_unodes, disc.n_u)}, got {X.shape} and {U.shape}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            raise ValueError("guess must be finite")
+        self.z = self.qp.project(disc.pack(X, U))
+        Xp = disc.unpack(self.z)[0]
+        if np.any(Xp[:, self.problem.model.speed_index] <= 0):
+            raise ValueError("guess must keep the speed V > 0 at every node")
         self.radius = self.settings.radius0
         self.penalty = self.settings.penalty
         self.qp.set_penalty(self.penalty)
         self.status = SCPStatus.RUNNING
         self.message = "running"
-        self.history = []
+        self.history: list[IterationRecord] = []
         self.counters = SCPCounters()
         self.duals = None
         self._last_virtual = np.inf
@@ -330,9 +314,9 @@ class SCPSolver:
         self._consecutive_failures = 0
         self._t_start = time.perf_counter()
         # the first iteration linearises at this very point: integrate once, with sensitivities
-        X, U = self.disc.unpack(self.z)
+        X, U = disc.unpack(self.z)
         with np.errstate(all="ignore"):
-            self.c, jac = self.disc.constraints(X, U, jacobian=True)
+            self.c, jac = disc.constraints(X, U, jacobian=True)
         self._linearization = (self.z, self.c, jac)
         self.counters.linearize_s += time.perf_counter() - self._t_start
         self.merit = self._merit(self.z, self.c)

@@ -208,6 +208,7 @@ class TrustRegionQP:
         self.A = tagged
         self.A.data = self._values[self._perm]
         self.q_nu = np.full(2 * nc, self.penalty)
+        self._first_node = None
 
     def _P_positions(self, rows, cols):
         """Positions in ``self.P.data`` of the entries (rows, cols) of its pattern."""
@@ -260,11 +261,12 @@ class TrustRegionQP:
         x0 : array_like
             Initial state, shape ``(n_x,)``; it may lie outside the state bounds.
         """
-        disc = self.disc
-        X = np.zeros((disc.n_nodes, disc.n_x))
-        X[0] = 1.0
-        first = disc.pack(X, np.zeros((disc.n_unodes, disc.n_u))) > 0
-        self.z_lo[first] = self.z_hi[first] = np.asarray(x0, float)
+        if self._first_node is None:
+            disc = self.disc
+            X = np.zeros((disc.n_nodes, disc.n_x))
+            X[0] = 1.0
+            self._first_node = disc.pack(X, np.zeros((disc.n_unodes, disc.n_u))) > 0
+        self.z_lo[self._first_node] = self.z_hi[self._first_node] = np.asarray(x0, float)
 
     def project(self, z):
         """``z`` moved into the bounds, with fixed entries set exactly."""

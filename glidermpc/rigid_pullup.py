@@ -345,7 +345,7 @@ class BaselineResult:
         """
         import json
 
-        from .schedule import atomic_write_text
+        from .files import atomic_write_text
 
         atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
 

@@ -318,8 +318,9 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
 
     ekf = None
     if estimator == "ekf":
-        from glidermpc.estimation import GliderEKF
+        from glidermpc.estimation import AUGMENTED_STATES, GliderEKF
 
+        z_index = AUGMENTED_STATES.index("z")
         cfg = ekf_config if ekf_config is not None else _scaled_config(sc, ekf_overrides or {})
         x0_hat = np.concatenate([sc.boundary_states()[0], [sc.run.z0, 0.0, 0.0]])
         ekf = GliderEKF(sc.model, x0_hat, default_P0(sc) if P0 is None else np.asarray(P0, float), cfg)
@@ -369,7 +370,7 @@ def run_closed_loop(scenario: Scenario, controller, seed=None, *, duration=None,
             c0 = time.perf_counter()
             if getattr(controller, "needs_depth", False):
                 # a depth-limited MPC plans on the depth too: the filter's, or the truth's
-                xh = np.append(xh, ekf.x[6] if ekf is not None else world.state[7])
+                xh = np.append(xh, ekf.x[z_index] if ekf is not None else world.state[7])
             u = np.asarray(controller.step(t, xh.copy()), dtype=float)
             times.append(time.perf_counter() - c0)
             if u.shape != (2,) or not np.all(np.isfinite(u)):

@@ -15,14 +15,24 @@ key                             unit     what the truth gets
 ``ballast_g``                   g        net mass error, positive heavy (mis-ballasting)
 ``xcm_offset_mm``               mm       pitch-trim offset: true Xcm - the battery's nominal Xcm
 ``zcm_offset_mm``               mm       true Zcm - nominal Zcm
-``rho_offset_kgm3``             kg/m^3   density of the water - the nominal profile (everywhere)
-``rho_gradient_error_kgm4``     kg/m^4   true density gradient - nominal
+``rho_offset_kgm3``             kg/m^3   density of the water - the nominal profile, at the neutral depth
+``rho_gradient_error_kgm4``     kg/m^4   true density gradient - nominal (pivoting about the neutral depth)
 ``depth_bias_m``, ``pitch_bias_deg``,    constant sensor offsets
 ``bladder_bias_cc``, ``battery_bias_mm``
 =============================== ======== ===========================================================
 
 The hull volume stays the one the nominal water gives at the neutral depth, so a density
 offset makes the vehicle heavy or light as the ballasting would (docs/sources.md#density).
+
+The density offset is the error at the neutral depth ``plant.neutral_depth`` (the inflexion the
+scenario is ballasted for) and the gradient error pivots about that depth: true density
+``rho(z) = rho_nominal(z) + rho_offset + rho_gradient_error (z - z_neutral)``. The profile a
+pilot expects at the inflexion comes from the glider's own CTD on the previous profiles, so the
+error there is the offset's; a gradient error is a wrong local slope, not an error accumulated
+from the surface. (Pivoting at the surface instead made the 600 m water of
+``slocum-deep-uncertain`` up to 0.005 kg/m^4 x 600 m = 3 kg/m^3 off, 175 g of net mass, ten times
+its own stated +-0.3 kg/m^3 at 600 m and six times its +-30 g ballast: six of the ten failures
+of the MPC on seeds 0-9 had 127-173 g of it.)
 
 ``size`` of a draw is the RMS over the entries of ``|draw - centre| / half-width`` (0: the
 nominal vehicle, 1: every entry at an end of its range): the x axis of "success against the
@@ -155,8 +165,9 @@ def truth_scenario(scenario, draw: Draw):
         ballast=pl.ballast + draw.get("ballast"), xcm_offset=pl.xcm_offset + draw.get("xcm_offset"),
         zcm_offset=pl.zcm_offset + draw.get("zcm_offset"),
         neutral_density=pl.neutral_density or float(_nominal_rho(oc, pl.neutral_depth)))
-    ocean = dataclasses.replace(oc, rho_surface=oc.rho_surface + draw.get("rho_offset"),
-                                rho_gradient=oc.rho_gradient + draw.get("rho_gradient_error"))
+    grad_err = draw.get("rho_gradient_error")
+    ocean = dataclasses.replace(oc, rho_surface=oc.rho_surface + draw.get("rho_offset") - grad_err * pl.neutral_depth,
+                                rho_gradient=oc.rho_gradient + grad_err)
     return dataclasses.replace(scenario, plant=plant, ocean=ocean)
 
 

@@ -19,6 +19,12 @@ possibly perturbed, coefficients). Kinematics over ground: ``dx/dt = V cos(gamma
 changes only the track over ground. Integration: fixed-step RK4 with steps of at most
 ``max_step`` between control instants (controls are constant over a cycle, so this is accurate
 to the step's fourth order).
+
+Two copies of that integration, the same RK4 steps on the same algebra: a compiled one (numba,
+the ``fast`` extra; the rigid body through the model's own compiled kernel) used when the model
+has compiled kernels, and the numpy :meth:`Plant.derivative` loop otherwise (or with
+``Plant.compiled = False``). They agree to round-off (tests/test_sim_world.py); the compiled one
+is what lets a closed-loop flight run a few hundred times faster than real time.
 """
 from __future__ import annotations
 
@@ -71,6 +77,10 @@ class Plant:
         Settings.
     """
 
+    #: Integrate with the compiled kernel when the model has one; False (on the class or an instance):
+    #: always the numpy loop of :meth:`derivative`.
+    compiled = True
+
     def __init__(self, params: GliderParams, ocean: Ocean, config: PlantConfig = PlantConfig()):
         self.nominal = params
         self.config = config
@@ -85,6 +95,7 @@ class Plant:
         zn = c.neutral_depth
         rho_n = c.neutral_density if c.neutral_density > 0 else float(ocean.rho(zn))
         self.hull_volume = params.m / (rho_n * (1.0 - c.compressibility * self.pressure(zn)))
+        self._fast = None
 
     def pressure(self, z):
         """Gauge pressure [Pa] at depth ``z`` [m] (hydrostatic with the surface density)."""
@@ -156,6 +167,16 @@ class Plant:
         hp = dt / pieces
         n = max(1, int(math.ceil(hp / self.config.max_step - 1e-9)))
         h = hp / n
+        fast = self._compiled_integrator() if self.compiled else None
+        if fast is not None:
+            fn, rhs, p, consts, k, om, ph = fast
+            out = np.empty((pieces, 8))
+            fn(rhs, p, consts, k, om, ph, s, float(t), float(hp), int(pieces), int(n), float(h), float(rate_xcm),
+               float(rate_vb), out)
+            if path is not None:
+                for j in range(pieces):
+                    path.append((t + j * hp + hp, out[j].copy()))
+            return out[pieces - 1].copy()
         f = self.derivative
         for j in range(pieces):
             t0 = t + j * hp
@@ -169,6 +190,28 @@ class Plant:
             if path is not None:
                 path.append((t0 + hp, s.copy()))
         return s
+
+    def _compiled_integrator(self):
+        """``(function, rhs kernel, model parameters, constants, k, omega, phase)``, or None.
+
+        None without numba or when the model has no compiled kernels: then the numpy loop runs.
+        """
+        if self._fast is None:
+            kernels = self.model.kernels()
+            if kernels is None:
+                self._fast = ()
+            else:
+                oc, c, p = self.ocean.config, self.config, self.nominal
+                o = self.ocean
+                consts = np.array([
+                    p.g, p.m + c.ballast, self.hull_volume, c.compressibility, oc.rho_surface * p.g, c.xcm_offset,
+                    oc.rho_surface, oc.rho_gradient, 0.5 * oc.pycnocline_drho, oc.pycnocline_depth,
+                    oc.pycnocline_thickness, oc.current_surface, oc.current_shear, oc.w_steady,
+                    1.0 if oc.iw_rms != 0.0 else 0.0, o._amp, oc.plume_w, oc.plume_radius, oc.plume_x])
+                self._fast = (_plant_rk4_compiled(), kernels[0], kernels[2], consts,
+                              np.ascontiguousarray(o._k, float), np.ascontiguousarray(o._om, float),
+                              np.ascontiguousarray(o._ph, float))
+        return self._fast or None
 
     @staticmethod
     def kick(s: np.ndarray, delta_water: np.ndarray) -> np.ndarray:
@@ -187,3 +230,94 @@ class Plant:
         s[0] = math.hypot(ur, wr)
         s[1] = th - math.atan2(wr, ur)
         return s
+
+
+# -- the compiled truth integration ---------------------------------------------------------------
+def _plant_rhs(rhs, p, c, k, om, ph, t, s, rate_xcm, x6, u2, f6, ds):
+    """ds/dt of :meth:`Plant.derivative`, the same algebra in the same order, for one state."""
+    g, mb, vh, kappa, rg, xoff = c[0], c[1], c[2], c[3], c[4], c[5]
+    rho_s, grad, half_drho, zc, thick = c[6], c[7], c[8], c[9], c[10]
+    cur_s, shear, w_steady, iw_on, amp, plume_w, plume_r, plume_x = c[11], c[12], c[13], c[14], c[15], c[16], \
+        c[17], c[18]
+    z = s[7]
+    rho = rho_s + grad * z + half_drho * (1.0 + math.tanh((z - zc) / thick))
+    vol = vh * (1.0 - kappa * (rg * z)) + s[4]
+    for i in range(6):
+        x6[i] = s[i]
+    x6[4] = g * (mb - rho * vol)
+    x6[5] = s[5] + xoff
+    u2[0] = rate_xcm
+    u2[1] = 0.0
+    rhs(x6, u2, p, f6)
+    V, a, th = s[0], s[1], s[2]
+    gam = th - a
+    w = w_steady
+    if iw_on > 0.5:
+        acc = 0.0
+        for m in range(k.size):
+            acc += math.cos(k[m] * z - om[m] * t + ph[m])
+        w = w + amp * acc
+    if plume_w != 0.0:
+        e = (s[6] - plume_x) / plume_r
+        w = w + plume_w * math.exp(-(e * e))
+    for i in range(4):
+        ds[i] = f6[i]
+    ds[6] = V * math.cos(gam) + (cur_s + shear * z)
+    ds[7] = -V * math.sin(gam) - w
+
+
+def _plant_rk4(rhs, p, c, k, om, ph, s0, t, hp, pieces, n, h, rate_xcm, rate_vb, out):
+    """:meth:`Plant.integrate`'s RK4 steps; the state at the end of piece ``j`` goes to ``out[j]``."""
+    x6 = np.empty(6)
+    u2 = np.empty(2)
+    f6 = np.empty(6)
+    s = s0.copy()
+    y = np.empty(8)
+    k1 = np.empty(8)
+    k2 = np.empty(8)
+    k3 = np.empty(8)
+    k4 = np.empty(8)
+    for kk in (k1, k2, k3, k4):
+        kk[4] = rate_vb
+        kk[5] = rate_xcm
+    h2 = h / 2
+    h6 = h / 6.0
+    for j in range(pieces):
+        t0 = t + j * hp
+        for i in range(n):
+            ti = t0 + i * h
+            _plant_rhs(rhs, p, c, k, om, ph, ti, s, rate_xcm, x6, u2, f6, k1)
+            for q in range(8):
+                y[q] = s[q] + h2 * k1[q]
+            _plant_rhs(rhs, p, c, k, om, ph, ti + h2, y, rate_xcm, x6, u2, f6, k2)
+            for q in range(8):
+                y[q] = s[q] + h2 * k2[q]
+            _plant_rhs(rhs, p, c, k, om, ph, ti + h2, y, rate_xcm, x6, u2, f6, k3)
+            for q in range(8):
+                y[q] = s[q] + h * k3[q]
+            _plant_rhs(rhs, p, c, k, om, ph, ti + h, y, rate_xcm, x6, u2, f6, k4)
+            for q in range(8):
+                s[q] = s[q] + h6 * (k1[q] + 2 * k2[q] + 2 * k3[q] + k4[q])
+        for q in range(8):
+            out[j, q] = s[q]
+
+
+_COMPILED_PLANT = []
+
+
+def _plant_rk4_compiled():
+    """:func:`_plant_rk4` compiled by numba (cached on disk: a load after the first time)."""
+    if not _COMPILED_PLANT:
+        global _plant_rhs
+        import numba
+        from numba import types
+
+        v1, v2 = types.float64[::1], types.float64[:, ::1]
+        rhs = types.FunctionType(types.void(v1, v1, v1, v1))          # glidermpc.ocp.kernels' "rhs"
+        f8, i8 = types.float64, types.int64
+        # _plant_rk4 calls the module's _plant_rhs: compiled first, so that it calls compiled code
+        _plant_rhs = numba.njit(types.void(rhs, v1, v1, v1, v1, v1, f8, v1, f8, v1, v1, v1, v1),
+                                cache=True)(_plant_rhs)
+        _COMPILED_PLANT.append(numba.njit(types.void(rhs, v1, v1, v1, v1, v1, v1, f8, f8, i8, i8, f8, f8, f8, v2),
+                                          cache=True)(_plant_rk4))
+    return _COMPILED_PLANT[0]

@@ -244,3 +244,39 @@ def test_plume_and_multi_rate_sensors_and_fast_cycle():
     assert all("depth" in s for s in seen)
     assert [("pitch" in s) for s in seen] == [False, True] * 4
     assert w.t == pytest.approx(4.0)
+
+
+def _compiled_plant_or_skip(plant):
+    if plant._compiled_integrator() is None:
+        pytest.skip("numba is not installed (or GLIDERMPC_NO_NUMBA): only the numpy plant exists")
+
+
+@pytest.mark.parametrize("name", ["slocum-shallow-uncertain", "plume"])
+def test_compiled_truth_integration_is_the_numpy_one_to_round_off(name):
+    # every term of the plant's right-hand side switched on: model error, ballast, trim and Zcm
+    # offsets, compressible hull, pycnocline and gradient, sheared current, internal waves, plume
+    sc = load_scenario("slocum-shallow")
+    if name == "plume":
+        sc = _with(sc, "ocean", plume_w=-0.12, plume_radius=30.0, plume_x=5.0, w_steady=0.01)
+    sc = _with(sc, "plant", scale_CLa=0.8, scale_CD0=1.3, scale_K=1.2, scale_CMa=0.9, scale_CMq=1.1,
+               scale_added_mass=1.2, ballast=0.03, xcm_offset=3e-4, zcm_offset=1e-3, compressibility=6e-10)
+    w = World(sc, seed=5)
+    plant = w.plant
+    _compiled_plant_or_skip(plant)
+    s = w.state.copy()
+    t = 0.0
+    for rates in [(0.0, 0.0), (2e-4, -4e-5), (-3e-4, 4e-5), (1e-4, 1e-5)] * 2:
+        runs = []
+        for compiled in (True, False):
+            plant.compiled = compiled
+            path = []
+            end = plant.integrate(t, s, 4.0, *rates, pieces=8, path=path)
+            runs.append((end, np.array([p for _, p in path]), [tt for tt, _ in path]))
+        (a, pa, ta), (b, pb, tb) = runs
+        scale = np.array([0.5, 0.1, 1.0, 0.1, 1e-4, 1e-2, 10.0, 10.0])
+        assert np.abs((pa - pb) / scale).max() < 1e-13
+        np.testing.assert_array_equal(a, pa[-1])
+        np.testing.assert_array_equal(b, pb[-1])
+        assert ta == tb
+        s, t = a, t + 4.0
+    assert abs(s[7] - w.state[7]) > 0.5                        # it flew: depth changed

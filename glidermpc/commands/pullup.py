@@ -124,6 +124,7 @@ def run(args) -> int:
     print(f"status      {status}: {message}")
     _print_cost(sched, rigid)
     print(f"iterations  {sched.iterations}   time {sched.solve_time_s * 1e3:.0f} ms   guess {sched.strategy}")
+    _print_attempts(sched)
     ok = status == "converged"
     if rigid:
         _summary_rigid(sched, ok)
@@ -181,6 +182,36 @@ def _shortest_tf(args, options):
         note = f" (bracket {found.bracket[0]:.3f}..{found.bracket[1]:.3f} s; shorter trials: {kinds})"
     print(f"shortest converged tf {found.tf:.3f} s{note}")
     return at(found.tf), found.schedule
+
+
+def _print_attempts(sched):
+    """The starts tried and where each ended, when there was more than one (how the branch was chosen)."""
+    attempts = list(sched.attempts)
+    if len(attempts) < 2:
+        return
+    found = sched.counters.get("branches", [])
+    conv = sum(1 for a in attempts if str(a["status"]) == "converged")
+    print(f"starts      {len(attempts)} tried, {conv} converged on {len(found)} branch"
+          f"{'es' if len(found) != 1 else ''}; kept {sched.strategy}"
+          + (" (the cheapest converged)" if conv > 1 else ""))
+    print(f"  {'start':<16} {'status':<15} {'cost':>12} {'iterations':>10} {'time s':>7}  branch")
+    for a in attempts:
+        branch = a.get("branch")
+        if branch is not None:
+            note = f"{branch + 1}" + (" (kept)" if a["shape"] == sched.strategy else "")
+        elif a.get("stopped_early"):
+            note = "- (stopped after the trial budget: cost above the best)"
+        elif str(a["status"]) == "guess_failed":
+            note = f"- ({a.get('message', '')})"
+        else:
+            note = "-"
+        cost = a["cost"]
+        cost_text = f"{cost:12.6g}" if math.isfinite(cost) else f"{'-':>12}"
+        print(f"  {a['shape']:<16} {str(a['status']):<15} {cost_text} {a['iterations']:>10d} "
+              f"{a.get('time_s', float('nan')):7.2f}  {note}")
+    if len(found) > 1:
+        print("branches    " + "; ".join(f"{k + 1}: J = {b['cost']:.6g} ({', '.join(b['starts'])})"
+                                       for k, b in enumerate(found)))
 
 
 def _print_cost(sched, rigid):

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.models import PointMassModel, RigidBodyModel, WithPosition
 from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
 from glidermpc.ocp.problem import OptimalControlProblem
-from glidermpc.glider.export import GLIDER_EDGES
+from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES
 from glidermpc.ocp.qp.backends import BACKENDS
 from glidermpc.ocp.result import Result
@@ -25,7 +26,8 @@ from glidermpc.ocp.status import Status
 
 __all__ = ["report_problem", "solve_pullup", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
            "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC", "RIGID_SCP_DEFAULTS", "default_settings",
-           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "branches", "MAX_TF", "BC_RANGES"]
+           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "branches", "MAX_TF", "BC_RANGES", "Attempt",
+           "MULTISTART_TRIAL_ITERATIONS", "PULLUP_EDGES", "PullupEdges"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
 REPORT_BC = {"V0": 0.77, "gamma0": math.radians(-12.7), "Wt0": 0.124,
@@ -72,8 +74,110 @@ ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 60.0}
 #: Iteration budget of a start that the default strategy may follow by another [-].
 TRIAL_ITERATIONS = 40
 
+#: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
+#: after them goes on (to the settings' ``max_iterations``) only while its cost is below the best
+#: converged one's: it might still find a cheaper branch. The others are stopped and reported
+#: with the cost they had. Measured on the point mass over tf = 10-300 s (every start, 100
+#: iterations each): the starts that converge do so in 5-38 iterations; the ones that do not
+#: are then at 0.71-1.8, far above the best branch (0.34-0.41), and still crawling.
+MULTISTART_TRIAL_ITERATIONS = 40
+
 #: Costs of two converged starts closer than this (relative) are the same branch.
 BRANCH_RTOL = 1e-6
+
+
+@dataclass(eq=False)
+class Attempt(Mapping):
+    """One start of a solve and where it ended (an entry of ``Result.attempts``).
+
+    It reads as a mapping too (``a["cost"]``; ``a["shape"]`` is :attr:`start`), as the
+    attempts of the engine's own results do.
+
+    Attributes
+    ----------
+    start : str
+        The start: a guess shape of :mod:`glidermpc.glider.guesses`, ``"continuation"``,
+        ``"fixed-pump"``, or ``"user"`` (a guess given).
+    status : str
+        The solve's :class:`~glidermpc.ocp.status.Status` value, or ``"guess_failed"`` when the
+        start could not be built (a solve of its own behind it did not converge).
+    cost : float
+        Cost where it ended [-] (NaN when not built).
+    iterations : int
+        SCP iterations of its solve on the problem (a compound start's own solves are in
+        :attr:`steps`).
+    time_s : float
+        Wall time of the start, its own solves included [s].
+    message : str
+        Why it ended.
+    steps : list of dict
+        A compound start's solves: continuation's tf steps (tf, N, status, cost, iterations),
+        the held-pump solve of ``fixed-pump``.
+    stopped_early : bool
+        ``multistart`` stopped it after :data:`MULTISTART_TRIAL_ITERATIONS`: still running,
+        at a cost above the best converged start's.
+    branch : int or None
+        For a converged start, its branch: the index into ``counters["branches"]`` (0 the
+        cheapest).
+    result : Result or None
+        A converged start's schedule (not flown out), to inspect a branch that was not kept.
+    """
+
+    start: str
+    status: str
+    cost: float
+    iterations: int
+    time_s: float
+    message: str = ""
+    steps: list = field(default_factory=list)
+    stopped_early: bool = False
+    branch: int | None = None
+    result: Result | None = field(default=None, repr=False)
+
+    _ALIASES = {"shape": "start"}
+
+    @classmethod
+    def _keys(cls):
+        return ["shape"] + [f.name for f in fields(cls) if f.name not in ("start", "result")]
+
+    def __getitem__(self, key):
+        name = self._ALIASES.get(key, key)
+        if name == "result" or name not in {f.name for f in fields(self)}:
+            raise KeyError(key)
+        return getattr(self, name)
+
+    def __iter__(self):
+        return iter(self._keys())
+
+    def __len__(self):
+        return len(self._keys())
+
+    @property
+    def converged(self) -> bool:
+        """True when this start converged."""
+        return self.status == Status.CONVERGED.value
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dictionary (SI; without :attr:`result`)."""
+        return {"start": self.start, "status": str(self.status), "cost": float(self.cost),
+                "iterations": int(self.iterations), "time_s": float(self.time_s), "message": self.message,
+                "steps": [dict(s) for s in self.steps], "stopped_early": bool(self.stopped_early),
+                "branch": self.branch}
+
+
+class PullupEdges(GliderEdges):
+    """A pull-up at the edges: the glider's columns and position, and every start tried."""
+
+    def json_blocks(self, result) -> dict:
+        out = super().json_blocks(result)
+        out["attempts"] = [a.to_dict() if isinstance(a, Attempt) else dict(a) for a in result.attempts]
+        out["units"] = {**out.get("units", {}), "attempts.cost": "-", "attempts.time_s": "s",
+                        "attempts.steps.tf": "s", "attempts.steps.time_s": "s"}
+        return out
+
+
+#: The edges of every result of :func:`solve_pullup`.
+PULLUP_EDGES = PullupEdges()
 
 #: SCP settings for the rigid body with the pump held, when none are given. Its cost (the
 #: battery's UX^2 alone) is tiny against the defects' multipliers, and an L1 weight that starts
@@ -231,6 +335,28 @@ def branches(attempts, rtol: float = BRANCH_RTOL) -> list:
     return out
 
 
+def _advance(solver, iterations):
+    """Step ``solver`` until it ends or has run ``iterations`` iterations (it may stay running)."""
+    while solver.status is Status.RUNNING and solver.counters.iterations < iterations:
+        solver.step()
+
+
+def _attempt(name, solver, time_s, steps):
+    """The :class:`Attempt` of a start whose solve is ``solver`` (finished or paused)."""
+    a = Attempt(name, solver.status.value, float(solver.cost.value(solver.z)), solver.counters.iterations,
+                time_s, solver.message, list(steps))
+    if a.steps and a.steps[-1].get("tf") == solver.problem.tf and "problem" not in a.steps[-1]:
+        a.steps[-1].update(status=a.status, cost=a.cost, iterations=a.iterations)   # continuation's last step
+    return a
+
+
+def _update_attempt(a, solver, time_s):
+    """``a`` after its solver ran on (``time_s`` more)."""
+    b = _attempt(a.start, solver, a.time_s + time_s, a.steps)
+    a.status, a.cost, a.iterations, a.time_s, a.message, a.steps = b.status, b.cost, b.iterations, b.time_s, \
+        b.message, b.steps
+
+
 def _start_names(problem, strategy, table):
     rigid = isinstance(problem.model, RigidBodyModel)
     names = list(table[strategy])
@@ -339,14 +465,18 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     kind = type(problem.model).__name__
     multistart = strategy == "multistart" and guess is None
 
-    def run(prob, tr, dsc, g, budget=None):
+    def run(prob, tr, dsc, g, budget=None, pause=None):
+        """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
         st = settings if budget is None else dataclasses.replace(
             settings, max_iterations=min(settings.max_iterations, budget))
         s = SCPSolver(prob, g, transcription=tr, solver=solver, settings=st, discretization=dsc)
-        s.run()
+        if pause is None:
+            s.run()
+        else:
+            _advance(s, pause)
         return s
 
-    def continuation_start(budget):
+    def continuation_start(budget, pause=None):
         """Solve at the anchor tf (coarse grid), then walk tf to the problem's."""
         anchor_tf = ANCHOR_TF[kind]
         if abs(math.log(problem.tf / anchor_tf)) < 1e-9:
@@ -360,7 +490,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if sa.status is not Status.CONVERGED:
             raise RuntimeError(f"the anchor at tf = {anchor_tf:g} s did not converge ({sa.status.value})")
         steps_run = lambda p_, tr_, g_: run(p_, tr_, tr_.discretize(p_), g_(tr_.discretize(p_)), d["max_iterations"])  # noqa: E731
-        final = lambda g_: run(problem, transcription, disc, g_(disc), budget)  # noqa: E731
+        final = lambda g_: run(problem, transcription, disc, g_(disc), budget, pause)  # noqa: E731
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress)
         steps.insert(0, {"tf": anchor_tf, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
@@ -369,68 +499,97 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             raise RuntimeError(f"a continuation step failed: {steps[-1]}")
         return s, steps
 
-    def fixed_pump_start(budget):
+    def fixed_pump_start(budget, pause=None):
         """The optimum with the pump held at its constant rate, then the pump freed."""
         if 1 in problem.fixed_controls:
             raise RuntimeError("the pump is already held")
         held = problem.replace(fixed_controls={**problem.fixed_controls,
                                                1: (problem.xf[2] - problem.x0[2]) / problem.tf})
         hd = transcription.discretize(held)
-        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd), budget)
+        # a building block: it gets the trial budget when the start itself is a trial
+        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd), budget or pause)
         if sh.status is not Status.CONVERGED:
-            raise RuntimeError(f"the held-pump problem did not converge ({sh.status.value})")
+            raise RuntimeError(f"the held-pump problem did not converge ({sh.status.value} after "
+                               f"{sh.counters.iterations} iterations)")
+        step = {"problem": "pump held", "tf": float(problem.tf), "N": problem.N, "status": sh.status.value,
+                "cost": float(sh.cost.value(sh.z)), "iterations": sh.counters.iterations}
         X, U = sh.X, sh.U.copy()
         U[:, 1] = np.gradient(X[:, 2], disc.t) if U.shape[0] == disc.n_nodes else np.diff(X[:, 2]) / np.diff(disc.t)
-        return run(problem, transcription, disc, (X, U), budget), []
+        return run(problem, transcription, disc, (X, U), budget, pause), [step]
 
-    best, best_name, attempts = None, None, []
+    def report(a, note=""):
+        if progress is not None:
+            progress(f"start {a.start!r}: {a.status}, cost {a.cost:.6g}, {a.iterations} iterations{note}")
+
+    # round 1: every start in turn (multistart: each for the trial budget only)
+    attempts, solvers, held = [], {}, []
+    pause = MULTISTART_TRIAL_ITERATIONS if multistart else None
     for i, name in enumerate(names):
         last = i == len(names) - 1
         budget = None if (last or multistart) else TRIAL_ITERATIONS
         t_a = time.perf_counter()
-        steps = None
+        steps = []
         try:
             if name == "user":
                 s = run(problem, transcription, disc, guess)
             elif name == "continuation":
-                s, steps = continuation_start(budget)
+                s, steps = continuation_start(budget, pause)
             elif name == "fixed-pump":
-                s, steps = fixed_pump_start(budget)
+                s, steps = fixed_pump_start(budget, pause)
             else:
-                s = run(problem, transcription, disc, guess_for_shape(name, disc), budget)
+                s = run(problem, transcription, disc, guess_for_shape(name, disc), budget, pause)
         except (RuntimeError, ValueError) as exc:   # a start that needs a solve of its own may fail
             if name == "user":
                 raise
-            attempts.append({"shape": name, "status": "guess_failed", "cost": float("nan"),
-                             "iterations": 0, "message": str(exc), "time_s": time.perf_counter() - t_a})
+            attempts.append(Attempt(name, "guess_failed", float("nan"), 0, time.perf_counter() - t_a, str(exc)))
             if progress is not None:
                 progress(f"start {name!r}: could not be built ({exc})")
             continue
-        entry = {"shape": name, "status": s.status.value, "cost": float(s.cost.value(s.z)),
-                 "iterations": s.counters.iterations, "time_s": time.perf_counter() - t_a}
-        if steps:
-            entry["steps"] = steps
-        attempts.append(entry)
-        if progress is not None:
-            progress(f"start {name!r}: {s.status.value}, cost {entry['cost']:.6g}, {s.counters.iterations} iterations")
-        ok = s.status is Status.CONVERGED
-        if best is None or (ok and (best.status is not Status.CONVERGED or
-                                    s.cost.value(s.z) < best.cost.value(best.z))):
-            best, best_name = s, name
-        if ok and not multistart:
+        a = _attempt(name, s, time.perf_counter() - t_a, steps)
+        attempts.append(a)
+        solvers[id(a)] = s
+        if s.status is Status.RUNNING:
+            held.append(a)
+            report(a, f" (the trial budget; {s.defect_norm:.1e} defect)")
+            continue
+        report(a)
+        if not multistart and (s.status is Status.CONVERGED or s.status is Status.INFEASIBLE):
+            # converged: done; infeasible: the verdict is the problem's (the penalty could not
+            # shrink the defects any more), not the start's: another start would only repeat it
             break
-        if s.status is Status.INFEASIBLE and not multistart:
-            # the verdict is the problem's (the penalty could not shrink the defects any more),
-            # not the start's: another start would only repeat it
-            break
-    if best is None:
-        raise RuntimeError(f"no initial guess could be built: {attempts}")
-    sched = best.result(best_name, attempts)
+    # round 2 (multistart): a start still running goes on only while it could beat the best
+    for a in sorted(held, key=lambda a: a.cost):
+        s = solvers[id(a)]
+        best_cost = min((b.cost for b in attempts if b.converged), default=math.inf)
+        if a.cost >= best_cost:
+            a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
+            a.message = (f"stopped after the trial budget of {a.iterations} iterations: cost {a.cost:.6g} "
+                         f"above the best converged start's {best_cost:.6g} (defect {s.defect_norm:.1e})")
+            if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
+                a.steps[-1]["status"] = a.status
+            report(a, " (stopped: above the best converged)")
+            continue
+        t_a = time.perf_counter()
+        s.run()
+        _update_attempt(a, s, time.perf_counter() - t_a)
+        report(a, " (continued past the trial budget)")
+    if not solvers:
+        raise RuntimeError(f"no initial guess could be built: {[a.to_dict() for a in attempts]}")
+    # the cheapest branch, from its first start in the table's order (its starts agree to
+    # BRANCH_RTOL); when none converged, the first start that ran
+    ran = [a for a in attempts if id(a) in solvers and not a.stopped_early]
+    conv = [a for a in ran if a.converged]
     found = branches(attempts)
+    for a in conv:
+        a.branch = next(k for k, b in enumerate(found) if a.start in b["starts"])
+        a.result = solvers[id(a)].result(a.start)
+    chosen = next(a for a in conv if a.branch == 0) if conv else ran[0]
+    sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined
     sched.counters["branches"] = found
-    if multistart and len(found) > 1:
-        sched.message += ("; multistart found " + str(len(found)) + " branches: " +
-                          ", ".join(f"{b['cost']:.6g} ({', '.join(b['starts'])})" for b in found))
+    if len(found) > 1:
+        sched.message += ("; " + str(len(found)) + " branches: " +
+                          ", ".join(f"{b['cost']:.6g} ({', '.join(b['starts'])})" for b in found) +
+                          f"; kept the cheapest ({chosen.start})")
     if accuracy is not None and sched.success:
         sched = _refine(sched, problem, transcription, run, accuracy, progress)
     from glidermpc.glider.refinement import discretisation_error
@@ -441,7 +600,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         for r in ref:
             r.pop("result", None)
     sched.counters["discretisation_error"] = discretisation_error(sched, reference)
-    sched.edges = GLIDER_EDGES
+    sched.edges = PULLUP_EDGES
     sched.solve_time_s = time.perf_counter() - t0
     if fly_out:
         sched.fly_out(model=WithPosition(problem.model))

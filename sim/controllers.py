@@ -449,6 +449,15 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
 
     settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle,
                                                                          delay_cycles=delay_cycles)
+    if scenario.uncertainty.ranges and getattr(schedule, "X", None) is not None:
+        # the stall margin tightened in the prediction by what the model may be wrong by
+        # (sim.planning.robust_alpha_margin), never looser than the problem's own bound
+        from .planning import robust_alpha_margin, with_alpha_bound
+
+        a_r = robust_alpha_margin(scenario, float(np.min(np.asarray(schedule.X)[:, 0])))
+        a_r = max(a_r, float(np.max(np.abs(np.asarray(schedule.X)[:, 1]))))     # the plan stays flyable
+        if a_r < problem.x_hi[1]:
+            problem = with_alpha_bound(problem, a_r)
     if abs(settings.cycle - scenario.run.cycle) > 1e-12:
         raise ValueError(f"mpc_settings.cycle = {settings.cycle!r} s must be the scenario's cycle "
                          f"{scenario.run.cycle!r} s (the plan's first interval is the held command)")

@@ -20,7 +20,76 @@ never as a silent answer.
 """
 from __future__ import annotations
 
-__all__ = ["offline_problem", "offline_schedule", "actuator_bounds", "plan_duration"]
+__all__ = ["offline_problem", "offline_schedule", "actuator_bounds", "plan_duration", "robust_alpha_margin",
+           "plan_alpha_margin", "with_alpha_bound", "ALPHA_TUBE"]
+
+import math
+
+import numpy as np
+
+#: The tube between the MPC's stall bound and the plan's [rad]: the room the feedback needs about
+#: the plan. 0.5 deg, about three of the EKF's steady-glide alpha standard deviations (0.15 deg
+#: on slocum-deep-uncertain, its P at the end of the dive) - a tube MPC's tightening by the
+#: estimation error the feedback answers (Mayne, Seron and Rakovic 2005).
+ALPHA_TUBE = math.radians(0.5)
+
+
+def robust_alpha_margin(scenario, v_min: float) -> float:
+    """The largest |alpha| [rad] the nominal model may predict so that the truth stays inside the
+    stall margin, given the scenario's ``[uncertainty]`` (the margin itself without one).
+
+    At the slow bottom of the pull-up the angle of attack is what the lift needs:
+    ``CLa alpha qbar S = N`` with N the normal force (weight component plus the turn). The truth
+    has a lift slope ``s CLa`` (``s`` in the ``scale_CLa`` range) and a net weight off by up to
+    ``dW`` (ballast, density offset times the hull volume, bladder bias, summed root-sum-square:
+    independent tolerances), which the filter cannot separate from vertical water velocity in
+    steady flight. A predicted ``alpha_p`` then becomes ``alpha_t = (alpha_p CLa qbar S + dW) /
+    (s CLa qbar S)``; keeping ``alpha_t <= alpha_m`` for the least ``s`` needs
+
+        alpha_p <= s_lo alpha_m - dW / (CLa qbar(v_min) S),
+
+    with ``qbar`` at the plan's lowest speed, where the term is largest. On
+    slocum-deep-uncertain (s_lo 0.8, dW 0.34 N, v_min 0.174 m/s): 5.6 - 1.6 = 4.0 deg of the 7 deg
+    margin.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Vehicle, stall margin and the ``[uncertainty]`` ranges.
+    v_min : float
+        The plan's lowest speed [m/s], > 0.
+    """
+    margin = float(scenario.success.alpha_margin)
+    ranges = scenario.uncertainty.ranges
+    if not ranges:
+        return margin
+    p = scenario.vehicle
+
+    def dev(name):
+        lo, hi = ranges.get(name, (0.0, 0.0))
+        return max(abs(lo), abs(hi))
+
+    s_lo = min(1.0, ranges.get("scale_CLa", (1.0, 1.0))[0])
+    hull = p.m / scenario.pump.rho_ref
+    dW = p.g * math.sqrt(dev("ballast") ** 2 + (dev("rho_offset") * hull) ** 2
+                         + (dev("bladder_bias") * scenario.pump.rho_ref) ** 2)
+    lift = p.CLa * 0.5 * p.rho * p.S * max(float(v_min), 1e-3) ** 2
+    return max(0.0, s_lo * margin - dW / lift)
+
+
+def plan_alpha_margin(scenario, v_min: float) -> float:
+    """The offline plan's |alpha| bound [rad] under uncertainty: :func:`robust_alpha_margin` less
+    :data:`ALPHA_TUBE` (at least a tenth of the margin); the margin itself without uncertainty."""
+    if not scenario.uncertainty.ranges:
+        return float(scenario.success.alpha_margin)
+    return max(0.1 * scenario.success.alpha_margin, robust_alpha_margin(scenario, v_min) - ALPHA_TUBE)
+
+
+def with_alpha_bound(problem, alpha_max: float):
+    """``problem`` with its |alpha| bound (state 1) set to ``alpha_max`` [rad]."""
+    lo, hi = np.array(problem.x_lo, float), np.array(problem.x_hi, float)
+    lo[1], hi[1] = -alpha_max, alpha_max
+    return problem.replace(x_lo=lo, x_hi=hi)
 
 
 def plan_duration(scenario) -> float:
@@ -93,7 +162,8 @@ def offline_problem(scenario, N: int = 60, free_pump: bool = True, r_x: float = 
         **lim)
 
 
-def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out: bool = False, **problem_options):
+def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out: bool = False, robust: bool = True,
+                     **problem_options):
     """Solve the scenario's offline pull-up.
 
     Parameters
@@ -109,6 +179,10 @@ def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out
         lands on the same answer about ten times later.
     fly_out : bool
         Re-integrate the answer with ``solve_ivp`` (slower; stores terminal errors).
+    robust : bool
+        Under an ``[uncertainty]`` table, keep the plan's |alpha| inside
+        :func:`plan_alpha_margin` at its own lowest speed: solved once at the problem's bound, then
+        again from that answer with the tighter bound when the first exceeds it (default).
     **problem_options
         Passed to :func:`offline_problem` when ``problem`` is None.
 
@@ -124,4 +198,14 @@ def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out
         problem = offline_problem(scenario, **problem_options)
     elif problem_options:
         raise TypeError(f"problem options {sorted(problem_options)} given together with a problem")
-    return solve_pullup(problem, strategy=strategy, fly_out=fly_out)
+    result = solve_pullup(problem, strategy=strategy, fly_out=fly_out)
+    if not (robust and scenario.uncertainty.ranges and result.status == "converged"):
+        return result
+    alpha_plan = plan_alpha_margin(scenario, float(np.min(result.X[:, 0])))
+    if float(np.max(np.abs(result.X[:, 1]))) <= alpha_plan * (1 + 1e-6):
+        return result
+    tight = with_alpha_bound(problem, alpha_plan)
+    X = np.array(result.X, float)
+    X[:, 1] = np.clip(X[:, 1], -alpha_plan, alpha_plan)
+    again = solve_pullup(tight, guess=(X, np.array(result.U, float)), fly_out=fly_out)
+    return again if again.status == "converged" else result

@@ -16,7 +16,8 @@ from .closed_loop import run_closed_loop
 from .controllers import CONTROLLERS, make_controller
 
 __all__ = ["run_campaign", "summarise", "format_summary", "ROW_COLUMNS", "flat_row", "error_row", "run_one",
-           "write_part", "finished_runs", "load_table", "wilson_interval", "mcnemar_exact", "summarise_table",
+           "write_part", "finished_runs", "load_table",
+           "run_batch", "warm_up", "wilson_interval", "mcnemar_exact", "summarise_table",
            "format_table_summary", "campaign_figures"]
 
 
@@ -289,16 +290,39 @@ def finished_runs(out_dir) -> set:
 
 
 def load_table(out_dir):
-    """Every part file of ``out_dir`` merged into one pandas DataFrame, sorted by controller and seed."""
+    """Every part file of ``out_dir`` merged into one pandas DataFrame, sorted by controller and seed.
+
+    The parts are read as text and parsed by pandas once (a thousand parts in a fraction of a
+    second, not one ``read_csv`` each); a column some parts lack (the uncertainty draw's, an
+    error row's) is NaN in them, as a concatenation of the parts would have it.
+    """
+    import csv
+    import io
+
     import pandas as pd
     from pathlib import Path
 
     files = sorted((Path(out_dir) / "runs").glob("*.csv"))
     if not files:
         return pd.DataFrame(columns=list(ROW_COLUMNS))
-    df = pd.concat([pd.read_csv(f, keep_default_na=True) for f in files], ignore_index=True)
+    header, rows = {}, []
+    for f in files:
+        with open(f, newline="") as fh:
+            part = list(csv.reader(fh))
+        if not part:
+            continue
+        cols = part[0]
+        for c in cols:
+            header.setdefault(c, len(header))
+        rows.extend(dict(zip(cols, r)) for r in part[1:])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(header), restval="")
+    w.writeheader()
+    w.writerows(rows)
+    buf.seek(0)
+    df = pd.read_csv(buf, keep_default_na=True)
     df["success"] = df["success"].astype(str).str.lower().isin(("true", "1"))
-    df["error"] = df["error"].fillna("")
+    df["error"] = df["error"].astype(object).fillna("")
     return df.sort_values(["controller", "seed"]).reset_index(drop=True)
 
 
@@ -346,6 +370,56 @@ def run_one(scenario, controller: str, seed: int, schedule=None, problem=None, o
     if out_dir is not None:
         write_part(out_dir, row)
     return row
+
+
+def run_batch(scenario, jobs, schedule=None, problem=None, out_dir=None, og1: bool = False,
+              **loop_options) -> list:
+    """:func:`run_one` for each ``(controller, seed)`` of ``jobs`` in turn; their rows, in order.
+
+    One task of a campaign: a handful of runs per task keeps the scheduler's per-task cost (and
+    its share of the two cores) small, while each run's row is still written the moment the run
+    ends.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario flown.
+    jobs : sequence of (str, int)
+        ``(controller, seed)`` pairs.
+    schedule, problem, out_dir, og1, **loop_options
+        As for :func:`run_one`.
+    """
+    return [run_one(scenario, c, int(s), schedule, problem, out_dir, og1, **loop_options) for c, s in jobs]
+
+
+def warm_up(scenario) -> float:
+    """Load what a run needs (modules, compiled kernels) in this process; returns the time taken [s].
+
+    A campaign's workers call it while the offline plan is being solved, so that their first run
+    does not pay for imports and numba's cache loads. It flies one cycle of ``slocum-pd`` (the
+    world, the plant's kernel, the EKF, the metrics) and one RK4 interval of the scenario's model
+    with and without sensitivities, zero- and first-order hold (the MPC's and the replay's).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The campaign's scenario.
+    """
+    t0 = time.perf_counter()
+    import glidermpc.ocp.mpc  # noqa: F401 - imported for its side effect: loaded before the first run
+    from glidermpc.ocp.integrate import rk4_interval
+
+    from .controllers import SlocumPD
+
+    res = run_closed_loop(scenario, SlocumPD(scenario), seed=0, duration=scenario.run.cycle, record_plans=False)
+    res.metrics()
+    model = scenario.model
+    x0 = np.asarray(scenario.boundary_states()[0], float)[None, :]
+    u0 = np.zeros((1, model.n_u))
+    for foh in (False, True):
+        for sens in (False, True):
+            rk4_interval(model, x0, u0, u0, np.array([1.0]), 2, foh=foh, sensitivities=sens)
+    return time.perf_counter() - t0
 
 
 # -- statistics -------------------------------------------------------------------------------------

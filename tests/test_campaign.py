@@ -62,6 +62,45 @@ def test_summary_pairs_controllers_on_the_same_seeds():
     json.dumps(s)
 
 
+def test_load_table_merges_parts_with_different_columns_as_a_concatenation_would(tmp_path):
+    import pandas as pd
+
+    base = {c: "" for c in camp.ROW_COLUMNS}
+    rows = [dict(base, seed=s, controller="mpc", success=True, climb_reached=True, max_abs_alpha_deg=3.0 + s,
+                 pump_energy_J=90.0, fallbacks=0, run_wall_s=0.1)
+            for s in range(3)]
+    rows[1]["unc_size"] = 0.4                              # an uncertainty draw's column
+    rows[2]["traceback"] = 'line one\nline "two", with a comma'
+    err = camp.error_row(7, "open-loop", ValueError("bad"), 0.2)
+    for r in rows + [err]:
+        camp.write_part(tmp_path, r)
+    df = camp.load_table(tmp_path)
+    files = sorted((tmp_path / "runs").glob("*.csv"))
+    ref = pd.concat([pd.read_csv(f, keep_default_na=True) for f in files], ignore_index=True)
+    ref["success"] = ref["success"].astype(str).str.lower().isin(("true", "1"))
+    ref["error"] = ref["error"].astype(object).fillna("")
+    # the same table (the dtype of a text column may be str rather than object: one parse, not a concatenation)
+    pd.testing.assert_frame_equal(df, ref.sort_values(["controller", "seed"]).reset_index(drop=True), check_dtype=False)
+    assert df["success"].dtype == bool and df["max_abs_alpha_deg"].dtype == float
+    assert df.loc[df["seed"] == 2, "traceback"].item() == 'line one\nline "two", with a comma'
+    assert math.isnan(df.loc[df["seed"] == 0, "unc_size"].item()) and df["unc_size"].max() == 0.4
+    assert not df.loc[df["seed"] == 7, "success"].item() and "bad" in df.loc[df["seed"] == 7, "error"].item()
+
+
+def test_run_batch_writes_each_row_and_batches_balance_the_workers(tmp_path):
+    from glidermpc.commands.campaign import batch_size
+
+    sc = load_scenario("slocum-shallow")
+    rows = camp.run_batch(sc, [("slocum-pd", 4), ("slocum-pd", 2)], out_dir=tmp_path, duration=8.0)
+    assert [(r["controller"], r["seed"]) for r in rows] == [("slocum-pd", 4), ("slocum-pd", 2)]
+    assert camp.finished_runs(tmp_path) == {("slocum-pd", 4), ("slocum-pd", 2)}
+    assert all(r["flight_s"] == 8.0 for r in rows)
+    for n_jobs, workers in ((1, 2), (7, 2), (100, 2), (1000, 2), (3000, 16), (5, 512)):
+        b = batch_size(n_jobs, workers)
+        assert 1 <= b <= 8
+        assert math.ceil(n_jobs / b) >= min(n_jobs, 4 * workers)     # every worker gets several tasks
+
+
 def test_campaign_cli_rejects_bad_output_and_input_in_one_line(tmp_path, capsys):
     from glidermpc.cli import main
 

@@ -106,18 +106,24 @@ def run(args) -> int:
     todo = [(c, s) for s in seeds for c in args.controllers]
     done = camp.finished_runs(out) if args.resume else set()
     todo = [job for job in todo if job not in done]
-    schedule = problem = None
-    if any(c != "slocum-pd" for c in args.controllers) and todo:
-        from sim.planning import offline_problem, offline_schedule
-
-        problem = offline_problem(scenario)
-        schedule = offline_schedule(scenario, problem=problem)
-        print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)", flush=True)
     code = 0
     interrupted = False
+    schedule = problem = None
     if todo:
         try:
-            failed = _fly(args, scenario, schedule, problem, todo, out, camp)
+            # the workers start, and load what a run needs, while this process solves the plan
+            pool = _Pool(args, scenario, camp)
+            try:
+                if any(c != "slocum-pd" for c in args.controllers):
+                    from sim.planning import offline_problem, offline_schedule
+
+                    problem = offline_problem(scenario)
+                    schedule = offline_schedule(scenario, problem=problem)
+                    print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)",
+                          flush=True)
+                _fly(args, pool, scenario, schedule, problem, todo, out, camp)
+            finally:
+                pool.close()
         except KeyboardInterrupt:
             interrupted = True
             print("\nglidermpc campaign: interrupted; finished runs are kept in "
@@ -144,48 +150,74 @@ def run(args) -> int:
     return code
 
 
-def _fly(args, scenario, schedule, problem, todo, out, camp) -> int:
-    """Submit every run to dask; rows are written by the workers; a progress bar counts them."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    from dask.distributed import Client, LocalCluster, as_completed
+class _Pool:
+    """The dask client (a LocalCluster of ``--workers`` processes, or ``--scheduler``), its workers
+    warming up (:func:`sim.campaign.warm_up`) from the moment they start."""
 
-    cluster = None
-    if args.scheduler:
-        client = Client(args.scheduler, timeout="20s")
-    else:
-        n = args.workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=50)
-        client = Client(cluster)
+    def __init__(self, args, scenario, camp):
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+        from dask.distributed import Client, LocalCluster
+
+        self.cluster = None
+        if args.scheduler:
+            self.client = Client(args.scheduler, timeout="20s")
+        else:
+            n = args.workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                        silence_logs=50)
+            self.client = Client(self.cluster)
+        workers = list(self.client.scheduler_info().get("workers", {}))
+        self.n_workers = max(1, len(workers) or (args.workers or 1))
+        self.warm = [self.client.submit(camp.warm_up, scenario, workers=[w], allow_other_workers=False, pure=False,
+                                        key=f"warm-up-{i}") for i, w in enumerate(workers)]
+
+    def close(self):
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def batch_size(n_jobs: int, n_workers: int) -> int:
+    """Runs per dask task: at least 4 tasks a worker (the last ones balance the load), at most 8 runs."""
+    return max(1, min(8, n_jobs // (4 * max(1, n_workers))))
+
+
+def _fly(args, pool, scenario, schedule, problem, todo, out, camp) -> int:
+    """Submit the runs to dask in small batches; rows are written by the workers; a bar counts them."""
+    from dask.distributed import as_completed
+
+    client = pool.client
     bar = None
     failed = 0
     try:
         sc_f, sched_f, prob_f = client.scatter([scenario, schedule, problem], broadcast=True)
-        futures = [client.submit(camp.run_one, sc_f, c, s, sched_f, prob_f, str(out), args.og1, pure=False,
-                                 key=f"run-{c}-{s}") for c, s in todo]
+        size = batch_size(len(todo), pool.n_workers)
+        batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+        futures = {client.submit(camp.run_batch, sc_f, b, sched_f, prob_f, str(out), args.og1, pure=False,
+                                 key=f"runs-{i}"): b for i, b in enumerate(batches)}
         if not args.no_progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(futures), unit="run", desc="campaign", file=sys.stderr, dynamic_ncols=True)
+            bar = tqdm(total=len(todo), unit="run", desc="campaign", file=sys.stderr, dynamic_ncols=True)
         for fut in as_completed(futures):
             try:
-                row = fut.result()
-            except Exception as exc:                  # noqa: BLE001 - a worker died: record the run
-                c, s = fut.key.split("-", 1)[1].rsplit("-", 1)
-                row = camp.error_row(int(s), c, exc, math.nan)
-                camp.write_part(out, row)
-            if not row.get("success", False):
-                failed += 1
+                rows = fut.result()
+            except Exception as exc:                  # noqa: BLE001 - a worker died: record its runs
+                rows = []
+                for c, s in futures[fut]:
+                    if not camp.part_path(out, c, s).exists():
+                        row = camp.error_row(int(s), c, exc, math.nan)
+                        camp.write_part(out, row)
+                        rows.append(row)
+            failed += sum(not row.get("success", False) for row in rows)
             if bar is not None:
                 bar.set_postfix(failed=failed, refresh=False)
-                bar.update(1)
+                bar.update(len(futures[fut]))
+        del pool.warm[:]
     finally:
         if bar is not None:
             bar.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return failed
-
-

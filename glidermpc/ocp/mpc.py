@@ -40,10 +40,13 @@ from glidermpc.ocp.qp.backends import BACKENDS, QPSolution, make_backend
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
-__all__ = ["MPCSettings", "MPC", "PathStates", "OBJECTIVES"]
+__all__ = ["MPCSettings", "MPC", "PathStates", "OBJECTIVES", "RK4_STABLE_STEP", "stable_substep"]
 
 #: The MPC's objectives.
 OBJECTIVES = ("track", "shrinking")
+
+#: |lambda h| the prediction's RK4 substep keeps to (its real-axis stability limit is 2.785).
+RK4_STABLE_STEP = 2.0
 
 #: OSQP settings of the MPC's QPs, over :data:`~glidermpc.ocp.qp.backends.OSQP_SETTINGS`.
 MPC_OSQP_SETTINGS = {
@@ -80,8 +83,13 @@ class MPCSettings:
     terminal_tol : tuple of float
         ``shrinking``: half-widths of the terminal box around the target state, in the model's
         state units.
-    max_substep : float
-        Longest RK4 substep of the prediction [s].
+    max_substep : float or None
+        Longest RK4 substep of the prediction [s]. None (default): :data:`RK4_STABLE_STEP` over
+        the largest |eigenvalue| of df/dx along the reference, at most one cycle. RK4 is stable
+        only for |lambda h| below about 2.8 (2.785 on the negative real axis); a longer substep
+        amplifies a fast mode the estimate excites instead of damping it (the report's vehicle has
+        a pitch mode at -4 1/s: with 1 s substeps its prediction grew by five per second and the
+        SCP needed virtual control to explain the state).
     solver : str
         QP backend: ``"osqp"`` (default), ``"clarabel"`` or ``"cvxpy"``.
     delay_cycles : int
@@ -101,7 +109,7 @@ class MPCSettings:
     q_track: tuple | None = None      # state-error weights on (x - x_ref)/x_scale, per s; None: the model's
     r_track: tuple | None = None      # control-deviation weights on (u - u_ref)/u_scale, per s; None: 0.01 each
     terminal_tol: tuple | None = None  # "shrinking": terminal box [model units]; None: the model's
-    max_substep: float = 1.0          # RK4 substep of the prediction [s] (the pitch mode takes seconds)
+    max_substep: float | None = None  # RK4 substep of the prediction [s]; None: from the model's fastest mode
     solver: str = "osqp"              # QP backend
     delay_cycles: int = 0             # cycles before a command acts; the plan starts after them
 
@@ -111,7 +119,7 @@ class MPCSettings:
         if self.solver not in BACKENDS:
             raise ValueError(f"solver must be one of {sorted(BACKENDS)}, got {self.solver!r}")
         integer("horizon", self.horizon, 2, 10_000)
-        for name in ("cycle", "max_substep") + (("interval",) if self.interval is not None else ()):
+        for name in ("cycle",) + tuple(n for n in ("max_substep", "interval") if getattr(self, n) is not None):
             real(name, getattr(self, name), 0.0, 3600.0, lo_open=True, unit="s")
         if self.iterations is not None:
             integer("iterations", self.iterations, 1)
@@ -237,7 +245,9 @@ class MPC:
             self._terminal_tol = np.append(self._terminal_tol, np.full(extra, np.inf))
         self.model = model
         self.tf = problem.tf
-        self.transcription = MultipleShooting("zoh", max_substep=settings.max_substep)
+        self.max_substep = settings.max_substep if settings.max_substep is not None else \
+            stable_substep(problem.model, reference, settings.cycle)
+        self.transcription = MultipleShooting("zoh", max_substep=self.max_substep)
         # an RTI step needs far less than the offline 1e-8: at 1e-5 the plans agree with the
         # polished ones to 1e-3 of each control's scale, and skipping the polish saves a
         # factorisation per QP (a third of the solve)
@@ -432,7 +442,7 @@ class MPC:
             _, U_ref = self._reference(t + cycle * np.arange(d))
             pending = [U_ref[k] for k in range(d - len(pending))] + pending
         for u in pending:
-            x = rk4_hold(self.model, x, u, cycle, self.settings.max_substep)
+            x = rk4_hold(self.model, x, u, cycle, self.max_substep)
         if not (np.all(np.isfinite(x)) and self.model.in_domain(x[None, :])[0]):
             raise ValueError("the state predicted over the pending commands left the model's domain")
         return t + d * cycle, x
@@ -465,6 +475,27 @@ class MPC:
         v = np.asarray(st["violation"], float)
         out["max_violation"] = float(np.nanmax(v)) if np.isfinite(v).any() else 0.0
         return out
+
+
+def stable_substep(model, reference, longest: float) -> float:
+    """The longest RK4 substep [s] that keeps :data:`RK4_STABLE_STEP` over the fastest mode of
+    ``model`` along ``reference``'s nodes (the largest |eigenvalue| of df/dx), at most ``longest``.
+
+    Parameters
+    ----------
+    model : Model
+        The prediction model.
+    reference : Result
+        Its nodes ``t`` and ``state_at``/``control_at`` give the points.
+    longest : float
+        Upper bound [s] (a cycle).
+    """
+    t = np.asarray(reference.t, float)
+    X = np.atleast_2d(reference.state_at(t))
+    U = np.atleast_2d(reference.control_at(t))
+    _, A, _ = model.evaluate(X, U, jacobians=True)
+    lam = max((float(np.max(np.abs(np.linalg.eigvals(a)))) for a in A if np.all(np.isfinite(a))), default=0.0)
+    return float(longest) if lam <= 0 else float(min(longest, RK4_STABLE_STEP / lam))
 
 
 def _sized(value, model_default, fallback, n) -> np.ndarray:

@@ -78,10 +78,13 @@ def robust_alpha_margin(scenario, v_min: float) -> float:
 
 
 def plan_alpha_margin(scenario, v_min: float) -> float:
-    """The offline plan's |alpha| bound [rad] under uncertainty: :func:`robust_alpha_margin` less
-    :data:`ALPHA_TUBE` (at least a tenth of the margin); the margin itself without uncertainty."""
-    if not scenario.uncertainty.ranges:
-        return float(scenario.success.alpha_margin)
+    """The offline plan's |alpha| bound [rad]: :func:`robust_alpha_margin` (the stall margin itself
+    without uncertainty) less :data:`ALPHA_TUBE`, at least a tenth of the margin.
+
+    The tube is needed without uncertainty too: the plan's bound holds at its nodes, the MPC's
+    at its 4 s nodes, and the flight between them and the estimate's noise go a little further
+    (the report's optimum rides the 7 deg margin: flown closed loop it reached 7.00-7.04 deg and
+    spent 0.8-2.7 s "beyond" it on 10 of 10 open-loop and 4 of 10 MPC seeds)."""
     return max(0.1 * scenario.success.alpha_margin, robust_alpha_margin(scenario, v_min) - ALPHA_TUBE)
 
 
@@ -180,9 +183,10 @@ def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out
     fly_out : bool
         Re-integrate the answer with ``solve_ivp`` (slower; stores terminal errors).
     robust : bool
-        Under an ``[uncertainty]`` table, keep the plan's |alpha| inside
-        :func:`plan_alpha_margin` at its own lowest speed: solved once at the problem's bound, then
-        again from that answer with the tighter bound when the first exceeds it (default).
+        Keep the plan's |alpha| inside :func:`plan_alpha_margin` at its own lowest speed (the
+        stall margin tightened by what an ``[uncertainty]`` table says the model may be wrong by,
+        and by :data:`ALPHA_TUBE`): solved once at the problem's bound, then again from that answer
+        with the tighter bound when the first exceeds it (default).
     **problem_options
         Passed to :func:`offline_problem` when ``problem`` is None.
 
@@ -199,7 +203,7 @@ def offline_schedule(scenario, problem=None, strategy: str = "straight", fly_out
     elif problem_options:
         raise TypeError(f"problem options {sorted(problem_options)} given together with a problem")
     result = solve_pullup(problem, strategy=strategy, fly_out=fly_out)
-    if not (robust and scenario.uncertainty.ranges and result.status == "converged"):
+    if not (robust and result.status == "converged"):
         return result
     alpha_plan = plan_alpha_margin(scenario, float(np.min(result.X[:, 0])))
     if float(np.max(np.abs(result.X[:, 1]))) <= alpha_plan * (1 + 1e-6):

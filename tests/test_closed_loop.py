@@ -581,3 +581,23 @@ def test_simulate_cli_mpc_with_a_depth_limit(tmp_path, capsys):
     assert code == 0 and data["success"]
     assert data["depth_overshoot_m"] < 0.6 * free + 0.05 < free
     assert data["mpc_step_time_s"]["median"] > 0 and data["fallbacks"] == 0
+
+
+def test_the_stall_margin_is_tightened_by_what_the_model_may_be_wrong_by():
+    """robust_alpha_margin: the nominal margin without uncertainty; with it, s_lo alpha_m less the
+    weight error over the lift slope at the plan's slowest speed, tighter the slower the plan;
+    the plan's bound a tube below that."""
+    from sim.planning import ALPHA_TUBE, plan_alpha_margin, robust_alpha_margin
+
+    nominal, unc = load_scenario("slocum-shallow"), load_scenario("slocum-deep-uncertain")
+    m = unc.success.alpha_margin
+    assert robust_alpha_margin(nominal, 0.1) == nominal.success.alpha_margin
+    assert plan_alpha_margin(nominal, 0.1) == pytest.approx(nominal.success.alpha_margin - ALPHA_TUBE)
+    p, r = unc.vehicle, unc.uncertainty.ranges
+    s_lo = r["scale_CLa"][0]
+    dW = p.g * math.hypot(max(map(abs, r["ballast"])), max(map(abs, r["rho_offset"])) * p.m / unc.pump.rho_ref)
+    v = 0.2
+    lift = p.CLa * 0.5 * p.rho * p.S * v ** 2
+    dW = math.hypot(dW, p.g * max(map(abs, r["bladder_bias"])) * unc.pump.rho_ref)
+    assert robust_alpha_margin(unc, v) == pytest.approx(s_lo * m - dW / lift, rel=1e-9)
+    assert robust_alpha_margin(unc, 0.15) < robust_alpha_margin(unc, 0.2) < robust_alpha_margin(unc, 0.4) < s_lo * m

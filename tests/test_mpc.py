@@ -181,3 +181,36 @@ def test_a_depth_limit_holds_and_the_climb_is_still_reached(offline):
     assert final[0] < 1e-2 and math.degrees(final[1]) < 1.0 and math.degrees(final[2]) < 1.0
     with pytest.raises(ValueError):
         mpc.step(0.0, problem.x0)                         # the depth is missing
+
+
+def test_default_prediction_substep_keeps_rk4_stable_on_the_fastest_mode():
+    """A stiff linear mode (-5 1/s) beside a slow one: the default substep keeps |lambda h| <= 2,
+    inside RK4's stability region (2.785 on the real axis), and never exceeds the cycle."""
+    import glidermpc as gm
+    from glidermpc.ocp.mpc import RK4_STABLE_STEP, stable_substep
+
+    class Stiff(gm.Model):
+        state_names, state_units = ("fast", "slow"), ("-", "-")
+        control_names, control_units = ("u",), ("-",)
+        x_scale, u_scale = np.array([1.0, 1.0]), np.array([1.0])
+
+        def _evaluate(self, x, u, jacobians):
+            f = np.column_stack([-5.0 * x[:, 0] + u[:, 0], x[:, 0] - 0.1 * x[:, 1]])
+            if not jacobians:
+                return f, None, None
+            A = np.tile(np.array([[-5.0, 0.0], [1.0, -0.1]]), (len(x), 1, 1))
+            B = np.tile(np.array([[1.0], [0.0]]), (len(x), 1, 1))
+            return f, A, B
+
+    class Ref:
+        t = np.linspace(0.0, 10.0, 11)
+
+        def state_at(self, t):
+            return np.zeros((np.size(t), 2))
+
+        def control_at(self, t):
+            return np.zeros((np.size(t), 1))
+
+    h = stable_substep(Stiff(), Ref(), 4.0)
+    assert h == pytest.approx(RK4_STABLE_STEP / 5.0) and 5.0 * h < 2.785
+    assert stable_substep(Stiff(), Ref(), 0.1) == 0.1

@@ -92,3 +92,22 @@ def test_no_uncertainty_leaves_the_world_as_it_was():
     np.testing.assert_allclose(w.model_state()[keep], sc.boundary_states()[0][keep], atol=1e-12)
     assert draw_uncertainty(sc.uncertainty, np.random.default_rng(0)).size == 0.0
     assert math.isfinite(w.plant.hull_volume)
+
+
+def test_the_density_error_is_the_offset_at_the_neutral_depth_and_the_gradient_pivots_there():
+    """rho_true(z) - rho_nominal(z) = rho_offset + rho_gradient_error (z - z_neutral): at the depth
+    the hull is ballasted for the error is the offset alone, whatever the gradient error (not
+    the gradient error times the depth from the surface: 3 kg/m^3, 175 g, at 600 m)."""
+    sc = load_scenario("slocum-deep-uncertain")
+    zn = sc.plant.neutral_depth
+    from sim.ocean import Ocean
+    from sim.uncertainty import Draw, truth_scenario
+
+    calm = dict(iw_rms=0.0, turbulence_rms=0.0)
+    import dataclasses
+
+    nominal = Ocean(dataclasses.replace(sc.ocean, **calm), rng=0)
+    tr = truth_scenario(sc, Draw({"rho_offset": 0.2, "rho_gradient_error": -0.004}, 1.0))
+    truth = Ocean(dataclasses.replace(tr.ocean, **calm), rng=0)
+    for z in (zn - 10.0, zn, zn + 10.0):
+        assert float(truth.rho(z) - nominal.rho(z)) == pytest.approx(0.2 - 0.004 * (z - zn), abs=1e-9)

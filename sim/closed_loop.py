@@ -404,12 +404,14 @@ class Recorder:
         w, plant = self.world, self.world.plant
         self.u_sent.append(np.asarray(sent, float).copy())
         self.u_app.append(applied.copy())
-        self.x_end.append(plant.model_state(self.path[-1][1]))
-        for tt, s in self.path[:-1]:                  # the cycle's end comes from the world
-            self.t_fine.append(tt)
-            self.x_fine.append(plant.model_state(s))
-            self.pos_fine.append(s[6:8].copy())
-            self.bl_fine.append(s[4])
+        S = np.array([s for _, s in self.path])       # the cycle's pieces, one model_state call
+        X = plant.model_state(S)
+        self.x_end.append(X[-1])
+        for j in range(len(self.path) - 1):           # the cycle's end comes from the world
+            self.t_fine.append(self.path[j][0])
+            self.x_fine.append(X[j])
+            self.pos_fine.append(S[j, 6:8])
+            self.bl_fine.append(S[j, 4])
         self.path.clear()
         self.t.append(w.t)
         self.xs.append(w.model_state())

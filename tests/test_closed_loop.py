@@ -478,8 +478,10 @@ def test_injected_solver_failure_falls_back_and_the_flight_continues(shallow, ma
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="open defect: on the rebuilt slocum-shallow (calibrated Slocum) a 2 cc/s pump "
-                                      "that cannot reach the climb drives the offset-free MPC to |alpha| 15.2 deg (the "
-                                      "plain MPC 48.6 deg) past the 7 deg margin; the MPC must keep the stall margin "
+                                      "that cannot reach the climb drives the offset-free MPC to |alpha| 13.4 deg (15.2 deg "
+                                      "before the prediction's RK4 substep was made stable; the plain MPC 48.6 deg) past "
+                                      "the 7 deg margin: the tracking QP needs virtual control (0.16) and spends it on the "
+                                      "dynamics, so its predicted alpha stays inside while the flown one does not; the MPC must keep the stall margin "
                                       "when the target is out of reach (issue #14)")
 def test_mpc_with_a_pump_too_slow_for_tf_never_reports_success(shallow, plan, make_mpc):
     """The MPC holds the pump at its 2 cc/s limit and, when the climb is out of reach, keeps the

@@ -1,8 +1,9 @@
 """Long manoeuvres (issue #15): continuation in tf keeps the best branch beyond the report's tf."""
+import numpy as np
 import pytest
 
 from glidermpc.glider.continuation import problem_at_tf, tf_path
-from glidermpc.glider.pullup import report_problem, solve_pullup
+from glidermpc.glider.pullup import ANCHOR_TF, report_problem, solve_pullup
 from glidermpc.glider.rigid_pullup import rigid_body_problem
 
 
@@ -30,6 +31,49 @@ def test_rigid_body_long_tf_by_continuation():
     r = solve_pullup(rigid_body_problem(tf=120.0), fly_out=False)
     assert r.status == "converged" and r.strategy == "continuation"
     assert r.cost == pytest.approx(8.6118e-06, rel=1e-3)
+    steps = r.attempts[0].steps
+    assert steps[0]["tf"] == ANCHOR_TF["RigidBodyModel"] and steps[-1]["tf"] == 120.0
+
+
+def _quadrature_cost(result, n=40001):
+    """1/2 integral of R u^2 over the free controls, by the trapezoid rule on a fine grid."""
+    t = np.linspace(0.0, result.problem.tf, n)
+    u = result.control_at(t)
+    free = [j for j in range(u.shape[1]) if j not in result.problem.fixed_controls]
+    return 0.5 * sum(result.problem.R[j] * np.trapezoid(u[:, j] ** 2, t) for j in free)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tf", [200.0, 300.0])
+def test_rigid_body_long_tf_is_the_branch_every_path_reaches(tf, monkeypatch):
+    import glidermpc.glider.continuation as cont
+    import glidermpc.glider.pullup as pullup
+
+    r = solve_pullup(rigid_body_problem(tf=tf))
+    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.cost == pytest.approx(_quadrature_cost(r), rel=1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+    # another path to the same tf: from 60 s in steps of at most 1.5 (3-5 solves instead of 1-2)
+    monkeypatch.setitem(pullup.ANCHOR_TF, "RigidBodyModel", 60.0)
+    monkeypatch.setitem(cont.CONTINUATION_DEFAULTS, "ratio", {"PointMassModel": 1.5, "RigidBodyModel": 1.5})
+    other = solve_pullup(rigid_body_problem(tf=tf), strategy="continuation", fly_out=False)
+    assert other.status == "converged" and len(other.attempts[0].steps) >= 4
+    assert other.cost == pytest.approx(r.cost, rel=1e-6)
+    # the straight start alone (what the default did up to 90 s) ends no cheaper
+    straight = solve_pullup(rigid_body_problem(tf=tf), strategy="straight", fly_out=False)
+    assert straight.cost >= r.cost * (1 - 1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tf", [150.0, 300.0])
+def test_rigid_body_free_pump_long_tf_converges(tf):
+    # the anchor tries the default's starts in turn (the mapped 3-state optimum fails there)
+    r = solve_pullup(rigid_body_problem(tf=tf, free_pump=True))
+    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.cost == pytest.approx(_quadrature_cost(r), rel=1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
 
 
 def test_held_pump_rate_scales_with_tf():

@@ -28,8 +28,12 @@ __all__ = ["rate_indices", "transfer_guess", "problem_at_tf", "tf_path", "contin
            "CONTINUATION_DEFAULTS"]
 
 #: Continuation settings: largest tf ratio of one step, intervals and RK4 substep [s] of the
-#: intermediate steps, and the iteration budget of each step.
-CONTINUATION_DEFAULTS = {"ratio": 2.0, "N": 50, "max_substep": {"PointMassModel": 2.0, "RigidBodyModel": 0.25},
+#: intermediate steps (by model class name), and the iteration budget of each step. The ratios
+#: are measured: the rigid body (pump held) walks from 90 s to any tf up to 270 s in one step
+#: (4-6 iterations on the problem's grid, the same optima to 7 digits as steps of 2), the point
+#: mass needs steps of 2 (with 3, tf = 120, 250 and 300 s do not converge).
+CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}, "N": 50,
+                         "max_substep": {"PointMassModel": 2.0, "RigidBodyModel": 0.25},
                          "max_iterations": 40, "coarse_last": False}
 
 
@@ -184,10 +188,12 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         lists ``{"tf", "N", "status", "cost", "iterations", "time_s"}`` of every step.
     """
     d = CONTINUATION_DEFAULTS
-    ratio = d["ratio"] if ratio is None else ratio
+    kind = type(problem.model).__name__
+    if ratio is None:
+        ratio = d["ratio"][kind] if isinstance(d["ratio"], dict) else d["ratio"]
     N = d["N"] if N is None else N
     if max_substep is None:
-        max_substep = d["max_substep"][type(problem.model).__name__]
+        max_substep = d["max_substep"][kind]
     steps = []
     current = start
     path = tf_path(start.problem.tf, problem.tf, ratio)

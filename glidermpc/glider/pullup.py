@@ -68,8 +68,11 @@ RIGID_STRATEGIES = {
 #: Beyond this tf [s] the default strategy starts with continuation in tf (by model class name).
 LONG_TF = {"PointMassModel": 60.0, "RigidBodyModel": 90.0}
 
-#: The tf [s] continuation starts from, solved by the model's first shaped start.
-ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 60.0}
+#: The tf [s] continuation starts from, solved by the model's shaped starts (the default
+#: strategy's, in turn, until one converges). The rigid body's is 90 s, where the straight start
+#: with the pump held converges in 6 iterations (at 60 s it took 12 on the coarse grid, and the
+#: walk to 300 s one step more: 2.4 s against 0.7 s).
+ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
 
 #: Iteration budget of a start that the default strategy may follow by another [-].
 TRIAL_ITERATIONS = 40
@@ -485,16 +488,24 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         anchor_problem = cont.problem_at_tf(problem, anchor_tf, N=d["N"])
         tr = MultipleShooting(max_substep=d["max_substep"][kind])
         anchor_disc = tr.discretize(anchor_problem)
-        first = _start_names(anchor_problem, "auto", table)[0]
-        sa = run(anchor_problem, tr, anchor_disc, guess_for_shape(first, anchor_disc), d["max_iterations"])
-        if sa.status is not Status.CONVERGED:
-            raise RuntimeError(f"the anchor at tf = {anchor_tf:g} s did not converge ({sa.status.value})")
+        tried = []
+        for first in (n for n in _start_names(anchor_problem, "auto", table) if n != "continuation"):
+            try:
+                sa = run(anchor_problem, tr, anchor_disc, guess_for_shape(first, anchor_disc), d["max_iterations"])
+            except (RuntimeError, ValueError) as exc:
+                tried.append(f"{first}: {exc}")
+                continue
+            tried.append(f"{first}: {sa.status.value}")
+            if sa.status is Status.CONVERGED:
+                break
+        else:
+            raise RuntimeError(f"the anchor at tf = {anchor_tf:g} s did not converge ({'; '.join(tried)})")
         steps_run = lambda p_, tr_, g_: run(p_, tr_, tr_.discretize(p_), g_(tr_.discretize(p_)), d["max_iterations"])  # noqa: E731
         final = lambda g_: run(problem, transcription, disc, g_(disc), budget, pause)  # noqa: E731
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress)
         steps.insert(0, {"tf": anchor_tf, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
-                         "start": first})
+                         "start": first, **({"tried": tried} if len(tried) > 1 else {})})
         if s is None:
             raise RuntimeError(f"a continuation step failed: {steps[-1]}")
         return s, steps

@@ -41,6 +41,8 @@ from .ocean import Ocean, unit_field
 __all__ = ["PlantConfig", "Plant", "STATE_NAMES"]
 
 STATE_NAMES = ("V", "alpha", "theta", "q", "Vb", "Xcm", "x", "z")
+#: The methods whose formulas the compiled integration repeats (a subclass overriding one flies numpy).
+_OWN_METHODS = ("derivative", "model_state", "net_weight", "pressure")
 
 
 @dataclass(frozen=True)
@@ -194,10 +196,15 @@ class Plant:
     def _compiled_integrator(self):
         """``(function, rhs kernel, model parameters, constants, k, omega, phase)``, or None.
 
-        None without numba or when the model has no compiled kernels: then the numpy loop runs.
+        None without numba, when the model has no compiled kernels, or when the water or the plant
+        is not this module's own (a subclass of :class:`~sim.ocean.Ocean` with a measured density
+        profile, say, or a plant overriding a term): the compiled code knows only their formulas,
+        so the numpy loop, which calls the methods, runs.
         """
         if self._fast is None:
-            kernels = self.model.kernels()
+            cls = type(self)
+            own = type(self.ocean) is Ocean and all(getattr(cls, m) is getattr(Plant, m) for m in _OWN_METHODS)
+            kernels = self.model.kernels() if own else None
             if kernels is None:
                 self._fast = ()
             else:

@@ -280,3 +280,23 @@ def test_compiled_truth_integration_is_the_numpy_one_to_round_off(name):
         assert ta == tb
         s, t = a, t + 4.0
     assert abs(s[7] - w.state[7]) > 0.5                        # it flew: depth changed
+
+
+def test_a_subclassed_ocean_or_plant_flies_the_numpy_loop_which_calls_its_methods():
+    class Denser(Ocean):
+        def rho(self, z):
+            return super().rho(z) + 2.0 * np.tanh(np.asarray(z, float) / 10.0)
+
+    class Heavier(Plant):
+        def net_weight(self, z, Vb):
+            return super().net_weight(z, Vb) + 0.05
+
+    sc = load_scenario("slocum-shallow")
+    s = World(sc, seed=1).state
+    for plant in (Plant(sc.vehicle, Denser(sc.ocean, 1), sc.plant), Heavier(sc.vehicle, Ocean(sc.ocean, 1), sc.plant)):
+        assert plant._compiled_integrator() is None
+        a = plant.integrate(0.0, s, 4.0, 1e-4, 1e-5)
+        plant.compiled = False
+        np.testing.assert_array_equal(a, plant.integrate(0.0, s, 4.0, 1e-4, 1e-5))
+    plain = Plant(sc.vehicle, Ocean(sc.ocean, 1), sc.plant)
+    assert np.abs(plain.integrate(0.0, s, 4.0, 1e-4, 1e-5) - a).max() > 1e-6     # the overrides were flown

@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Commands that run one solve of a tenth of a second: they run on numpy, since numba's start-up
+#: (about a second to import it and load its cache) would cost more than it saves.
+ONE_SHOT_COMMANDS = frozenset({"pullup", "steady"})
 #: Destinations of flags that name a file the command writes.
 OUTPUT_DESTS = ("json", "csv", "plot", "out", "output", "nc", "og1", "png", "report")
 
@@ -198,6 +201,10 @@ def main(argv=None) -> int:
             return 0
         name = f"glidermpc {args.command}"
         check_outputs(parser, args)
+        if args.command in ONE_SHOT_COMMANDS:
+            from glidermpc.ocp.kernels import use_compiled
+
+            use_compiled(False)
         if getattr(args, "quiet", False):
             with open(os.devnull, "w") as devnull:
                 saved, sys.stdout = sys.stdout, devnull

@@ -17,10 +17,21 @@ import os
 
 import numpy as np
 
-__all__ = ["numba_available", "jit", "RHS_SIGNATURE", "JAC_SIGNATURE", "rk4_compiled", "dopri5_nodes",
+__all__ = ["numba_available", "use_compiled", "jit", "RHS_SIGNATURE", "JAC_SIGNATURE", "rk4_compiled", "dopri5_nodes",
            "DOPRI5_B"]
 
 _NUMBA = None
+
+
+def use_compiled(allowed: bool) -> None:
+    """Allow or forbid the compiled kernels for the rest of the process.
+
+    numba costs about a second to import and to load its cache, which pays back over a
+    closed loop or a campaign, not over one pull-up solve of a tenth of a second: the command
+    line's one-shot commands forbid it. Forbidding after a kernel was built only stops new use.
+    """
+    global _NUMBA
+    _NUMBA = None if allowed else False
 
 
 def numba_available() -> bool:

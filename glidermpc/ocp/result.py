@@ -178,7 +178,7 @@ class Result:
     costates : ndarray or None
         Costate estimates from the QP duals at the interval ends, shape ``(N, n_x)``.
     flyout : dict
-        Terminal errors of the controls re-integrated with ``solve_ivp`` at rtol 1e-10.
+        Terminal errors of the controls re-integrated at rtol 1e-10 (see :meth:`fly_out`), and the method.
     flown : dict or None
         Histories at the nodes of the states a fly-out model appended, by name (SI units).
     edges : Edges or None
@@ -256,7 +256,11 @@ class Result:
         return out[0] if np.ndim(t) == 0 else out
 
     def fly_out(self, rtol=1e-10, model=None):
-        """Re-integrate the controls from x0 with ``solve_ivp`` and store the terminal errors.
+        """Re-integrate the controls from x0 with an adaptive integrator and store the terminal errors.
+
+        The integrator is independent of the transcription: Dormand-Prince 5(4) on the model's
+        compiled kernels where it has them, else on numpy over all intervals at once (see
+        :mod:`glidermpc.ocp.parallel_flyout`), else scipy's DOP853 interval by interval.
 
         Parameters
         ----------
@@ -280,10 +284,18 @@ class Result:
         flown = None
         hold = self.control_interpolation
         kernels = (flyer if flyer.n_x == n else self.model).kernels() if hold in ("foh", "zoh") else None
+        foh = self.control_interpolation == "foh"
+        method = "dopri5 (compiled, node to node)"
         if kernels is not None:
-            flown = _fly_compiled(kernels, flyer, n, self.t, np.asarray(self.U, float),
-                                  self.control_interpolation == "foh", x0, rtol, FLYOUT_ATOL)
+            flown = _fly_compiled(kernels, flyer, n, self.t, np.asarray(self.U, float), foh, x0, rtol, FLYOUT_ATOL)
+        elif hold in ("foh", "zoh"):
+            from glidermpc.ocp.parallel_flyout import fly_intervals
+
+            method = "dopri5 (all intervals at once, chained by Newton)"
+            guess = np.concatenate([self.X, np.zeros((self.X.shape[0], flyer.n_x - n))], axis=1)
+            flown = fly_intervals(flyer, self.t, np.asarray(self.U, float), foh, x0, guess, rtol, FLYOUT_ATOL)
         if flown is None:
+            method = "dop853 (scipy solve_ivp, interval by interval)"
             flown = fly_out(flyer, self.t, x0, _interval_controls(self), rtol=rtol, atol=FLYOUT_ATOL)
         X_all, nfev = flown
         X = X_all[:, :n]
@@ -292,6 +304,7 @@ class Result:
         names = self.model.state_names
         self.flyout = {
             "rtol": rtol,
+            "method": method,
             "nfev": nfev,
             "terminal_error": {n: float(X[-1, i] - self.X[-1, i]) for i, n in enumerate(names)},
             "target_error": {n: float(X[-1, i] - self.problem.xf[i]) for i, n in enumerate(names)},

@@ -217,7 +217,8 @@ class SCPSolver:
     transcription : MultipleShooting or other transcription, optional
         Default multiple shooting with first-order hold.
     solver : str or backend, optional
-        ``"osqp"`` (default), ``"clarabel"``, ``"cvxpy"``, or a backend object.
+        ``"ipm"`` (default: the banded interior-point method, which hands QPs it does not fit to
+        OSQP), ``"osqp"``, ``"clarabel"``, ``"cvxpy"``, or a backend object.
     settings : SCPSettings, optional
         Tuning.
     discretization : Discretization, optional
@@ -235,7 +236,7 @@ class SCPSolver:
         One record per iteration.
     """
 
-    def __init__(self, problem, guess, transcription=None, solver="osqp", settings=None,
+    def __init__(self, problem, guess, transcription=None, solver="ipm", settings=None,
                  discretization=None):
         if not isinstance(problem, OptimalControlProblem):
             raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
@@ -532,7 +533,7 @@ class SCPSolver:
         return self.disc.unpack(self.z)[1]
 
 
-def solve(problem, guess, transcription=None, solver="osqp", settings=None, fly_out=True):
+def solve(problem, guess, transcription=None, solver="ipm", settings=None, fly_out=True):
     """Solve ``problem`` by SCP from ``guess``; the :class:`~glidermpc.ocp.result.Result`.
 
     Parameters

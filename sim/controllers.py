@@ -340,6 +340,41 @@ class OffsetFreeMPC:
         self.xf = np.asarray(mpc.problem.xf, float)
         self.scenario = scenario
         self.bias_log = []
+        self.clock_log = []
+        self._tau = 0.0
+        self._progress = None
+        ref = self.reference
+        if ref is not None and getattr(ref, "X", None) is not None:
+            tt = np.linspace(0.0, float(ref.t[-1]), max(2, int(np.ceil(float(ref.t[-1]) / 0.05)) + 1))
+            W = np.atleast_2d(ref.state_at(tt))[:, 4]
+            span = float(W[-1] - W[0])
+            if abs(span) > 1e-9:
+                p = np.maximum.accumulate((W - W[0]) / span)
+                # the slack: what the pump moves in one cycle at its rate limit, as a fraction
+                slack = abs(float(mpc.problem.u_hi[1])) * mpc.settings.cycle / abs(span)
+                self._progress = (tt, p, float(W[0]), span, slack)
+
+    def _clock(self, t, W):
+        """The reference time the MPC tracks: ``t``, or, when the bladder lags the plan by more
+        than the pump moves in a cycle (a pump slower than the plan's, a target out of reach),
+        the plan's time at the bladder's progress plus a cycle, never going back.
+
+        The plan pitches to the climb only as its bladder turns the glider light; tracked by the
+        clock with a bladder behind it, the MPC pitches up a glider that is still heavy, which
+        then flies at an angle of attack its filter loses (the 2 cc/s pump of
+        tests/test_closed_loop.py: 13.4 deg against the 7 deg margin). On the bladder's clock the
+        pitch waits for the buoyancy, as a pilot's would."""
+        if self._progress is None:
+            return t
+        tt, p, W0, span, slack = self._progress
+        p_now = (W - W0) / span
+        if p_now >= float(np.interp(t, tt, p)) - slack:
+            tau = t
+        else:
+            k = int(np.searchsorted(p, p_now, side="left"))
+            tau = min(t, float(tt[min(k, tt.size - 1)]) + self.mpc.settings.cycle)
+        self._tau = max(self._tau, tau)
+        return self._tau
 
     def _shift(self, bW, bX):
         from .trim import steady_at_pitch
@@ -373,7 +408,9 @@ class OffsetFreeMPC:
         xi = x - s
         if getattr(self.mpc, "path", None) is not None:
             xi = np.append(xi, x_aug[6])          # a depth-limited MPC plans on the filter's depth too
-        return np.asarray(self.mpc.step(float(t), xi), float)
+        tau = self._clock(float(t), float(x_aug[4]))      # W as the bladder reading implies it
+        self.clock_log.append((float(t), tau))
+        return np.asarray(self.mpc.step(tau, xi), float)
 
     @property
     def plan(self):
@@ -449,7 +486,7 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
 
     settings = mpc_settings if mpc_settings is not None else MPCSettings(cycle=scenario.run.cycle,
                                                                          delay_cycles=delay_cycles)
-    if scenario.uncertainty.ranges and getattr(schedule, "X", None) is not None:
+    if getattr(schedule, "X", None) is not None:
         # the stall margin tightened in the prediction by what the model may be wrong by
         # (sim.planning.robust_alpha_margin), never looser than the problem's own bound
         from .planning import robust_alpha_margin, with_alpha_bound

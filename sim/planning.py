@@ -21,7 +21,7 @@ never as a silent answer.
 from __future__ import annotations
 
 __all__ = ["offline_problem", "offline_schedule", "actuator_bounds", "plan_duration", "robust_alpha_margin",
-           "plan_alpha_margin", "with_alpha_bound", "ALPHA_TUBE"]
+           "plan_alpha_margin", "with_alpha_bound", "ALPHA_TUBE", "GUST_SIGMAS"]
 
 import math
 
@@ -34,9 +34,14 @@ import numpy as np
 ALPHA_TUBE = math.radians(0.5)
 
 
+#: Turbulence kicks the stall margin is kept against, in standard deviations of the per-cycle
+#: kick: 2 (a kick beyond it, in the direction of stall, comes on 2.3 % of cycles).
+GUST_SIGMAS = 2.0
+
+
 def robust_alpha_margin(scenario, v_min: float) -> float:
     """The largest |alpha| [rad] the nominal model may predict so that the truth stays inside the
-    stall margin, given the scenario's ``[uncertainty]`` (the margin itself without one).
+    stall margin, given the scenario's ``[uncertainty]`` and its turbulence.
 
     At the slow bottom of the pull-up the angle of attack is what the lift needs:
     ``CLa alpha qbar S = N`` with N the normal force (weight component plus the turn). The truth
@@ -44,26 +49,30 @@ def robust_alpha_margin(scenario, v_min: float) -> float:
     ``dW`` (ballast, density offset times the hull volume, bladder bias, summed root-sum-square:
     independent tolerances), which the filter cannot separate from vertical water velocity in
     steady flight. A predicted ``alpha_p`` then becomes ``alpha_t = (alpha_p CLa qbar S + dW) /
-    (s CLa qbar S)``; keeping ``alpha_t <= alpha_m`` for the least ``s`` needs
+    (s CLa qbar S)``. On top of that the turbulence changes the water velocity by a kick of
+    standard deviation ``sigma_k = rms sqrt(2 (1 - exp(-cycle / tau)))`` per cycle (the ocean's
+    Ornstein-Uhlenbeck turbulence over one cycle), which turns the flow by ``sigma_k / V``
+    before any controller can answer. Keeping ``alpha_t <= alpha_m`` for the least ``s`` and a
+    kick of :data:`GUST_SIGMAS` standard deviations (independent of the model error: summed
+    root-sum-square) needs
 
-        alpha_p <= s_lo alpha_m - dW / (CLa qbar(v_min) S),
+        alpha_p <= s_lo alpha_m - sqrt((dW / (CLa qbar S))^2 + (GUST_SIGMAS sigma_k / V)^2),
 
-    with ``qbar`` at the plan's lowest speed, where the term is largest. On
-    slocum-deep-uncertain (s_lo 0.8, dW 0.34 N, v_min 0.174 m/s): 5.6 - 1.6 = 4.0 deg of the 7 deg
-    margin.
+    at the plan's lowest speed, where both terms are largest. On slocum-deep-uncertain (s_lo 0.8,
+    dW 0.34 N, sigma_k 3.1 mm/s, v_min 0.17 m/s): 5.6 - 2.7 = 2.9 deg of the 7 deg margin.
+    Without uncertainty and turbulence it is the margin itself.
 
     Parameters
     ----------
     scenario : Scenario
-        Vehicle, stall margin and the ``[uncertainty]`` ranges.
+        Vehicle, stall margin, ocean and the ``[uncertainty]`` ranges.
     v_min : float
         The plan's lowest speed [m/s], > 0.
     """
     margin = float(scenario.success.alpha_margin)
     ranges = scenario.uncertainty.ranges
-    if not ranges:
-        return margin
-    p = scenario.vehicle
+    p, oc = scenario.vehicle, scenario.ocean
+    v = max(float(v_min), 1e-3)
 
     def dev(name):
         lo, hi = ranges.get(name, (0.0, 0.0))
@@ -73,13 +82,14 @@ def robust_alpha_margin(scenario, v_min: float) -> float:
     hull = p.m / scenario.pump.rho_ref
     dW = p.g * math.sqrt(dev("ballast") ** 2 + (dev("rho_offset") * hull) ** 2
                          + (dev("bladder_bias") * scenario.pump.rho_ref) ** 2)
-    lift = p.CLa * 0.5 * p.rho * p.S * max(float(v_min), 1e-3) ** 2
-    return max(0.0, s_lo * margin - dW / lift)
+    lift = p.CLa * 0.5 * p.rho * p.S * v ** 2
+    kick = oc.turbulence_rms * math.sqrt(2.0 * (1.0 - math.exp(-scenario.run.cycle / oc.turbulence_time_scale)))
+    return max(0.0, s_lo * margin - math.hypot(dW / lift, GUST_SIGMAS * kick / v))
 
 
 def plan_alpha_margin(scenario, v_min: float) -> float:
     """The offline plan's |alpha| bound [rad]: :func:`robust_alpha_margin` (the stall margin itself
-    without uncertainty) less :data:`ALPHA_TUBE`, at least a tenth of the margin.
+    without uncertainty and turbulence) less :data:`ALPHA_TUBE`, at least a tenth of the margin.
 
     The tube is needed without uncertainty too: the plan's bound holds at its nodes, the MPC's
     at its 4 s nodes, and the flight between them and the estimate's noise go a little further

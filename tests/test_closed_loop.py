@@ -477,20 +477,21 @@ def test_injected_solver_failure_falls_back_and_the_flight_continues(shallow, ma
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open defect: on the rebuilt slocum-shallow (calibrated Slocum) a 2 cc/s pump "
-                                      "that cannot reach the climb drives the offset-free MPC to |alpha| 13.4 deg (15.2 deg "
-                                      "before the prediction's RK4 substep was made stable; the plain MPC 48.6 deg) past "
-                                      "the 7 deg margin: the tracking QP needs virtual control (0.16) and spends it on the "
-                                      "dynamics, so its predicted alpha stays inside while the flown one does not; the MPC must keep the stall margin "
-                                      "when the target is out of reach (issue #14)")
 def test_mpc_with_a_pump_too_slow_for_tf_never_reports_success(shallow, plan, make_mpc):
     """The MPC holds the pump at its 2 cc/s limit and, when the climb is out of reach, keeps the
-    stall margin rather than pitch up while heavy: its plans need virtual control, which it
-    reports, and the rescue iterations re-plan instead of flying a stale linearisation (with one
-    iteration per step and no rescue |alpha| reached 37 deg)."""
+    stall margin rather than pitch up while heavy: it tracks the plan on the bladder's clock (the
+    plan's time at the bladder's progress, OffsetFreeMPC._clock), so the pitch waits for the
+    buoyancy; its first plans need virtual control (the 40 cc/s plan's pump rates), which it
+    reports. Measured: peak |alpha| 3.60 deg, the clock at 14.1 s on the last cycle (t = 56 s). Tracked by the clock
+    instead the MPC pitched the still heavy glider to the climb and reached 13.4 deg (15.2 deg
+    with the unstable 1 s prediction substep; with one iteration per step and no rescue, 37 deg)."""
     sc = dataclasses.replace(shallow, pump=dataclasses.replace(shallow.pump, rate_max=2 * CC))
-    r = run_closed_loop(sc, make_mpc(problem=offline_problem(sc, N=30)), seed=3)
+    ctrl = make_mpc(problem=offline_problem(sc, N=30))
+    r = run_closed_loop(sc, ctrl, seed=3)
     m = r.metrics()
+    t_last, tau_last = ctrl.clock_log[-1]
+    print(f"\nbladder clock at t = {t_last:g} s: {tau_last:.1f} s")
+    assert tau_last < t_last - 4 * sc.run.cycle                 # far behind the plan, and said so
     print(f"\nMPC, 2 cc/s pump: peak |alpha| {m['max_abs_alpha_deg']:.2f} deg, reported violation "
           f"{m['max_violation']}; reasons {m['reasons']}; diagnosis {m['diagnosis']}")
     assert not m["success"] and not m["climb_reached"]
@@ -586,20 +587,28 @@ def test_simulate_cli_mpc_with_a_depth_limit(tmp_path, capsys):
 
 
 def test_the_stall_margin_is_tightened_by_what_the_model_may_be_wrong_by():
-    """robust_alpha_margin: the nominal margin without uncertainty; with it, s_lo alpha_m less the
-    weight error over the lift slope at the plan's slowest speed, tighter the slower the plan;
+    """robust_alpha_margin: the nominal margin in calm water without uncertainty; with them,
+    s_lo alpha_m less the root-sum-square of the weight error over the lift slope and a
+    two-sigma turbulence kick over the speed, at the plan's slowest speed (tighter the slower);
     the plan's bound a tube below that."""
-    from sim.planning import ALPHA_TUBE, plan_alpha_margin, robust_alpha_margin
+    import dataclasses
+
+    from sim.planning import ALPHA_TUBE, GUST_SIGMAS, plan_alpha_margin, robust_alpha_margin
 
     nominal, unc = load_scenario("slocum-shallow"), load_scenario("slocum-deep-uncertain")
+    calm = calm_scenario(nominal)
+    assert robust_alpha_margin(calm, 0.1) == calm.success.alpha_margin
+    assert plan_alpha_margin(calm, 0.1) == pytest.approx(calm.success.alpha_margin - ALPHA_TUBE)
     m = unc.success.alpha_margin
-    assert robust_alpha_margin(nominal, 0.1) == nominal.success.alpha_margin
-    assert plan_alpha_margin(nominal, 0.1) == pytest.approx(nominal.success.alpha_margin - ALPHA_TUBE)
-    p, r = unc.vehicle, unc.uncertainty.ranges
+    p, r, oc = unc.vehicle, unc.uncertainty.ranges, unc.ocean
     s_lo = r["scale_CLa"][0]
-    dW = p.g * math.hypot(max(map(abs, r["ballast"])), max(map(abs, r["rho_offset"])) * p.m / unc.pump.rho_ref)
+    dW = p.g * math.sqrt(max(map(abs, r["ballast"])) ** 2 + (max(map(abs, r["rho_offset"])) * p.m / unc.pump.rho_ref) ** 2
+                         + (max(map(abs, r["bladder_bias"])) * unc.pump.rho_ref) ** 2)
+    kick = oc.turbulence_rms * math.sqrt(2 * (1 - math.exp(-unc.run.cycle / oc.turbulence_time_scale)))
     v = 0.2
     lift = p.CLa * 0.5 * p.rho * p.S * v ** 2
-    dW = math.hypot(dW, p.g * max(map(abs, r["bladder_bias"])) * unc.pump.rho_ref)
-    assert robust_alpha_margin(unc, v) == pytest.approx(s_lo * m - dW / lift, rel=1e-9)
+    assert robust_alpha_margin(unc, v) == pytest.approx(s_lo * m - math.hypot(dW / lift, GUST_SIGMAS * kick / v),
+                                                        rel=1e-9)
     assert robust_alpha_margin(unc, 0.15) < robust_alpha_margin(unc, 0.2) < robust_alpha_margin(unc, 0.4) < s_lo * m
+    still = dataclasses.replace(unc, ocean=dataclasses.replace(oc, turbulence_rms=0.0))
+    assert robust_alpha_margin(still, v) == pytest.approx(s_lo * m - dW / lift, rel=1e-9)

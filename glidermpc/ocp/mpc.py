@@ -315,10 +315,32 @@ class MPC:
         return X, Up[k]
 
     def _guess(self, times, x_hat):
-        X, U = self._shifted_plan(times) if self.plan is not None else self._reference(times, self._path_now(x_hat))
+        if self.plan is not None:
+            X, U = self._shifted_plan(times)
+        else:
+            X, U = self._reference(times, self._path_now(x_hat))
+            X, U = self._within_control_bounds(times, X, U, x_hat)
         X = X.copy()
         X[0] = x_hat
         return self.model.project_to_domain(X, x_hat), U[:-1]
+
+    def _within_control_bounds(self, times, X, U, x_hat):
+        """The first guess when the reference asks for more than the controls can give (a plan
+        made for a faster actuator): its controls clipped to the bounds and the states flown from
+        ``x_hat`` on them, so the guess is one the vehicle can fly. Started from the reference
+        itself, the trust region keeps the QP from reaching the bounds and it needs virtual
+        control to explain the states. Kept as it is when nothing is clipped or the flight leaves
+        the model's domain."""
+        Uc = np.clip(U, self.problem.u_lo, self.problem.u_hi)
+        if not np.any(np.abs(Uc - U) > 1e-3 * np.asarray(self.model.u_scale, float)):
+            return X, U                   # inside, or outside by rounding only
+        Xr = np.empty_like(X)
+        Xr[0] = x_hat
+        for k in range(len(times) - 1):
+            Xr[k + 1] = rk4_hold(self.model, Xr[k], Uc[k], times[k + 1] - times[k], self.max_substep)
+        if not (np.all(np.isfinite(Xr)) and np.all(self.model.in_domain(Xr))):
+            return X, Uc
+        return Xr, Uc
 
     def _path_now(self, x_hat):
         return x_hat[self.problem.model.n_x:]

@@ -315,8 +315,14 @@ class OffsetFreeMPC:
        nominal model translated, exact), so that reaching the plan's climb ``x_f`` in ``xi`` is
        reaching the commanded pitch and bladder on the real vehicle.
 
-    It reads the filter's full estimate (``estimate = "augmented"``: the loop hands it
-    ``TRIM_STATES``).
+    It tracks the plan on the bladder's clock (:meth:`_clock`): the plan's own time while the
+    bladder keeps up with it, held back when the pump lags by more than a cycle of its travel, so
+    the pitch never runs ahead of the buoyancy. It reads the filter's full estimate
+    (``estimate = "augmented"``: the loop hands it ``TRIM_STATES``).
+
+    :func:`make_controller` gives its MPC the stall margin tightened by what the model may be
+    wrong by (:func:`sim.planning.robust_alpha_margin`); the offline plan keeps a tube inside that
+    (:func:`sim.planning.plan_alpha_margin`).
 
     Parameters
     ----------
@@ -463,6 +469,10 @@ def make_controller(name: str, scenario, schedule=None, problem=None, mpc_settin
     offset_free : bool, optional
         The MPC as :class:`OffsetFreeMPC` (default, with or without a depth limit); False:
         the plain MPC on ``x_hat``.
+
+    The MPC's |alpha| bound is :func:`sim.planning.robust_alpha_margin` at the schedule's lowest
+    speed (the stall margin less the lift-slope, weight and turbulence allowances), never below
+    the schedule's own peak |alpha| nor above the problem's bound.
 
     Returns
     -------

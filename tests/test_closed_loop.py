@@ -612,3 +612,26 @@ def test_the_stall_margin_is_tightened_by_what_the_model_may_be_wrong_by():
     assert robust_alpha_margin(unc, 0.15) < robust_alpha_margin(unc, 0.2) < robust_alpha_margin(unc, 0.4) < s_lo * m
     still = dataclasses.replace(unc, ocean=dataclasses.replace(oc, turbulence_rms=0.0))
     assert robust_alpha_margin(still, v) == pytest.approx(s_lo * m - dW / lift, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_on_the_uncertain_deep_slocum_the_mpc_keeps_the_margin_where_open_loop_fails():
+    """slocum-deep-uncertain (the calibrated ammonite hull at 600 m, 4 cc/s pump, drawn per seed),
+    20 paired seeds from the recorded runs: the MPC never leaves the stall margin and reaches the
+    commanded climb on at least 19; open-loop replay succeeds measurably less often (exact
+    McNemar, p < 0.01). Before the margin was tightened in the prediction (and the density
+    error pivoted at the inflexion) the MPC succeeded on 4 of seeds 0-9, every failure past the
+    7 deg margin."""
+    from sim.campaign import mcnemar_exact, run_one
+
+    sc = load_scenario("slocum-deep-uncertain")
+    problem = offline_problem(sc)
+    sched = offline_schedule(sc, problem=problem)
+    rows = {c: [run_one(sc, c, seed, sched, problem) for seed in range(20)] for c in ("mpc", "open-loop")}
+    ok = {c: np.array([r["success"] for r in rs]) for c, rs in rows.items()}
+    print(f"\nslocum-deep-uncertain, 20 seeds: success " + ", ".join(f"{c} {v.mean():.0%}" for c, v in ok.items())
+          + f"; MPC peak |alpha| {max(r['max_abs_alpha_deg'] for r in rows['mpc']):.2f} deg")
+    assert ok["mpc"].sum() >= 19
+    assert all(r["time_beyond_margin_s"] == 0.0 for r in rows["mpc"])
+    b, c = int(np.sum(ok["mpc"] & ~ok["open-loop"])), int(np.sum(~ok["mpc"] & ok["open-loop"]))
+    assert b > c and mcnemar_exact(b, c) < 0.01, (b, c)

@@ -176,6 +176,18 @@ def _one_line(exc) -> str:
     return text or type(exc).__name__
 
 
+def _run(args) -> int:
+    """The command's run, silenced by ``--quiet``."""
+    if getattr(args, "quiet", False):
+        with open(os.devnull, "w") as devnull:
+            saved, sys.stdout = sys.stdout, devnull
+            try:
+                return args.run(args)
+            finally:
+                sys.stdout = saved
+    return args.run(args)
+
+
 def main(argv=None) -> int:
     """Run the ``glidermpc`` command and return its exit code (see :data:`EXIT_CODE_TABLE`).
 
@@ -201,18 +213,15 @@ def main(argv=None) -> int:
             return 0
         name = f"glidermpc {args.command}"
         check_outputs(parser, args)
-        if args.command in ONE_SHOT_COMMANDS:
-            from glidermpc.ocp.kernels import use_compiled
+        if args.command not in ONE_SHOT_COMMANDS:
+            return _run(args)
+        from glidermpc.ocp.kernels import use_compiled
 
-            use_compiled(False)
-        if getattr(args, "quiet", False):
-            with open(os.devnull, "w") as devnull:
-                saved, sys.stdout = sys.stdout, devnull
-                try:
-                    return args.run(args)
-                finally:
-                    sys.stdout = saved
-        return args.run(args)
+        previous = use_compiled(False)
+        try:
+            return _run(args)
+        finally:
+            use_compiled(previous)
     except _UsageError as exc:
         print(exc, file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -6,6 +6,8 @@ import scipy.sparse as sp
 
 __all__ = ["QuadraticCost"]
 
+_MATRICES = {}
+
 
 class QuadraticCost:
     """cost(z) = 1/2 (z - z_nom)' P (z - z_nom), split into the free and the fixed part.
@@ -27,10 +29,20 @@ class QuadraticCost:
         free[list(prob.free_controls)] = True
         self.R_free = np.where(free, prob.R, 0.0)
         self.R_fixed = np.where(free, 0.0, prob.R)
-        Pu = sp.kron(disc.control_mass, sp.diags(self.R_free))
-        self._Pu_fixed = sp.kron(disc.control_mass, sp.diags(self.R_fixed)).tocsc()
-        Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
-        self.P = sp.block_diag([Px, Pu], format="csc")
+        mass = sp.csc_matrix(disc.control_mass)
+        key = (mass.shape, mass.indptr.tobytes(), mass.indices.tobytes(), mass.data.tobytes(), self.R_free.tobytes(),
+               self.R_fixed.tobytes(), np.asarray(disc.state_weights, float).tobytes(),
+               np.asarray(prob.Q, float).tobytes())
+        if key not in _MATRICES:
+            # the same weights on the same grid (a repeated solve, a multistart) build them once
+            Pu = sp.kron(mass, sp.diags(self.R_free))
+            Pu_fixed = sp.kron(mass, sp.diags(self.R_fixed)).tocsc()
+            Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
+            if len(_MATRICES) >= 16:
+                _MATRICES.pop(next(iter(_MATRICES)))
+            _MATRICES[key] = (sp.block_diag([Px, Pu], format="csc"), Pu_fixed)
+        P, Pu_fixed = _MATRICES[key]
+        self.P, self._Pu_fixed = P.copy(), Pu_fixed.copy()
         self.set_reference(prob.x_track, prob.u_track)
         self.n_x_vars = disc.n_nodes * disc.n_x
 

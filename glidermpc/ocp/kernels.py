@@ -23,15 +23,18 @@ __all__ = ["numba_available", "use_compiled", "jit", "RHS_SIGNATURE", "JAC_SIGNA
 _NUMBA = None
 
 
-def use_compiled(allowed: bool) -> None:
-    """Allow or forbid the compiled kernels for the rest of the process.
+def use_compiled(allowed):
+    """Allow (True) or forbid (False) the compiled kernels from now on; returns the previous
+    setting, which can be given back to restore it.
 
     numba costs about a second to import and to load its cache, which pays back over a
     closed loop or a campaign, not over one pull-up solve of a tenth of a second: the command
-    line's one-shot commands forbid it. Forbidding after a kernel was built only stops new use.
+    line's one-shot commands forbid it while they run.
     """
     global _NUMBA
-    _NUMBA = None if allowed else False
+    previous = _NUMBA
+    _NUMBA = allowed if allowed is None else (None if allowed else False)
+    return previous
 
 
 def numba_available() -> bool:

@@ -126,6 +126,85 @@ class QPData:
     n_virtual: int = 0
 
 
+#: Patterns kept for QPs of the same structure (solving the same problem family again, or a
+#: continuation's next tf, skips building them: a third of a warm solve otherwise).
+_PATTERN_CACHE_SIZE = 16
+_PATTERNS = {}
+
+
+def _pattern_key(*parts):
+    """A key that identifies a QP's sparsity structure: sizes, flags and index arrays."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for part in parts:
+        a = np.ascontiguousarray(part)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+class _QPPattern:
+    """The sparsity structure of one family of trust-region QPs, and where each term's values go.
+
+    P holds the whole diagonal of d, the cost's entries, the dynamics' curvature blocks and the
+    Gauss-Newton term J'J of the defects (pairs of Jacobian entries on one row); A is
+    ``[[Js, -I, I], [I]]``.
+    """
+
+    def __init__(self, disc, nz, nc, n_var, free, cost_rows, cost_cols, second_order):
+        diag = np.arange(nz)
+        hr, hc = disc.hess_rows, disc.hess_cols
+        self.hess_keep = (hr <= hc) & free[hr] & free[hc]
+        if not second_order:
+            self.hess_keep[:] = False
+        pair_a, pair_b = _row_pairs(disc.jac_rows, disc.jac_cols) if second_order else \
+            (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        keep = free[disc.jac_cols[pair_a]] & free[disc.jac_cols[pair_b]]
+        self.pair_a, self.pair_b = pair_a[keep], pair_b[keep]
+        jr_pair, jc_pair = disc.jac_cols[self.pair_a], disc.jac_cols[self.pair_b]
+        rows = np.concatenate([cost_rows, diag, hr[self.hess_keep], jr_pair])
+        cols = np.concatenate([cost_cols, diag, hc[self.hess_keep], jc_pair])
+        self.P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n_var, n_var)).tocsc()
+        self.P.sort_indices()
+        self.cost_positions = self._positions(cost_rows, cost_cols)
+        self.diag_positions = self._positions(diag, diag)
+        self.hess_positions = self._positions(hr[self.hess_keep], hc[self.hess_keep])
+        self.pair_positions = self._positions(jr_pair, jc_pair)
+        self.band = _BandedCheck(self.P, nz) if second_order else None
+        eye_c = np.arange(nc)
+        rows = np.concatenate([disc.jac_rows, eye_c, eye_c, nc + np.arange(n_var)])
+        cols = np.concatenate([disc.jac_cols, nz + eye_c, nz + nc + eye_c, np.arange(n_var)])
+        nnz = rows.size
+        tagged = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)),
+                               shape=(nc + n_var, n_var)).tocsc()
+        if tagged.nnz != nnz:
+            raise ValueError("the discretisation's Jacobian pattern has duplicate entries")
+        self.A_perm = tagged.data.astype(np.int64) - 1
+        self.A = tagged
+
+    def _positions(self, rows, cols):
+        """Positions in ``P.data`` of the entries (rows, cols) of its pattern."""
+        P = self.P
+        n = P.shape[0]
+        col_of = np.repeat(np.arange(n), np.diff(P.indptr))
+        keys = col_of.astype(np.int64) * n + P.indices
+        return np.searchsorted(keys, np.asarray(cols, np.int64) * n + np.asarray(rows, np.int64))
+
+
+def _row_pairs(rows, cols):
+    """Index pairs (a, b) of Jacobian entries on the same row with cols[a] <= cols[b]."""
+    order = np.argsort(rows, kind="stable")
+    counts = np.bincount(rows)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    per_entry = counts[rows[order]]
+    a = np.repeat(order, per_entry)
+    offset = np.arange(a.size) - np.repeat(np.cumsum(per_entry) - per_entry, per_entry)
+    b = order[starts[rows[a]] + offset]
+    keep = cols[a] <= cols[b]
+    return a[keep], b[keep]
+
+
 class TrustRegionQP:
     """Builds the trust-region QP of one discretisation; refreshes its values each iteration.
 
@@ -153,40 +232,39 @@ class TrustRegionQP:
                                  np.broadcast_to(model.u_scale, (disc.n_unodes, disc.n_u)))
         self.c_scale = disc.constraint_scale
         self._jac_factor = self.z_scale[disc.jac_cols] / self.c_scale[disc.jac_rows]
-        S = sp.diags(self.z_scale)
-        Ps = sp.triu(S @ cost.P @ S, format="csc")
-        curvature = Ps.diagonal()
+        # the cost's upper triangle in scaled variables, entry by entry (no sparse products)
+        cost_P = cost.P.tocoo()
+        upper = (cost_P.row <= cost_P.col) & (cost_P.data != 0)
+        cost_rows, cost_cols = cost_P.row[upper].astype(np.int64), cost_P.col[upper].astype(np.int64)
+        cost_vals = cost_P.data[upper] * self.z_scale[cost_rows] * self.z_scale[cost_cols]
+        curvature = cost_vals[cost_rows == cost_cols]
         # the cost is divided by its typical curvature, so that a trust radius of 1 and the
         # penalty mean the same whatever the weights R and Q are
         self.cost_scale = float(curvature.max()) if curvature.size and curvature.max() > 0 else 1.0
-        Ps = Ps / self.cost_scale
-        # the pattern holds the whole diagonal of d, the dynamics' curvature blocks and the
-        # Gauss-Newton term J'J of the defects (pairs of Jacobian entries on one row)
+        cost_vals = cost_vals / self.cost_scale
         self.z_lo, self.z_hi, self.z_fixed = self._variable_bounds(prob, disc)
-        Ps_coo = Ps.tocoo()
-        diag = np.arange(nz)
-        hr, hc = disc.hess_rows, disc.hess_cols
         free = ~self.z_fixed
-        self._hess_keep = (hr <= hc) & free[hr] & free[hc]
-        if not second_order:
-            self._hess_keep[:] = False
-        self._pair_a, self._pair_b = self._row_pairs(disc.jac_rows, disc.jac_cols) if second_order else \
-            (np.zeros(0, np.int64), np.zeros(0, np.int64))
-        keep = free[disc.jac_cols[self._pair_a]] & free[disc.jac_cols[self._pair_b]]
-        self._pair_a, self._pair_b = self._pair_a[keep], self._pair_b[keep]
-        jr_pair, jc_pair = disc.jac_cols[self._pair_a], disc.jac_cols[self._pair_b]
-        rows = np.concatenate([Ps_coo.row, diag, hr[self._hess_keep], jr_pair])
-        cols = np.concatenate([Ps_coo.col, diag, hc[self._hess_keep], jc_pair])
-        self.P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(self.n_var, self.n_var)).tocsc()
-        self.P.sort_indices()
+        key = _pattern_key(nz, nc, second_order, free, cost_rows, cost_cols, disc.hess_rows, disc.hess_cols,
+                           disc.jac_rows, disc.jac_cols)
+        pattern = _PATTERNS.get(key)
+        if pattern is None:
+            pattern = _QPPattern(disc, nz, nc, self.n_var, free, cost_rows, cost_cols, second_order)
+            if len(_PATTERNS) >= _PATTERN_CACHE_SIZE:
+                _PATTERNS.pop(next(iter(_PATTERNS)))
+            _PATTERNS[key] = pattern
+        self._pattern = pattern
+        hr, hc = disc.hess_rows, disc.hess_cols
+        self._hess_keep = pattern.hess_keep
+        self._pair_a, self._pair_b = pattern.pair_a, pattern.pair_b
+        self.P = pattern.P.copy()          # its values are this problem's own
         self._P_base = np.zeros(self.P.nnz)
-        np.add.at(self._P_base, self._P_positions(Ps_coo.row, Ps_coo.col), Ps_coo.data)
-        self._P_diag = self._P_positions(diag, diag)
-        self._hess_pos = self._P_positions(hr[self._hess_keep], hc[self._hess_keep])
+        np.add.at(self._P_base, pattern.cost_positions, cost_vals)
+        self._P_diag = pattern.diag_positions
+        self._hess_pos = pattern.hess_positions
         self._hess_scale = (self.z_scale[hr] * self.z_scale[hc])[self._hess_keep]
-        self._pair_pos = self._P_positions(jr_pair, jc_pair)
+        self._pair_pos = pattern.pair_positions
         self._free_cols = free[disc.jac_cols]
-        self._band = _BandedCheck(self.P, nz) if second_order else None
+        self._band = pattern.band
         self.sigma = GAUSS_NEWTON_WEIGHT
         self._q_base = None
         self._Js = None
@@ -194,42 +272,13 @@ class TrustRegionQP:
         # controls act through the linearised dynamics and carry their own cost curvature
         self.trust_weights = np.ones(nz)
         self.trust_weights[disc.n_nodes * disc.n_x:] = CONTROL_TRUST_WEIGHT
-        eye_c = np.arange(nc)
-        rows = np.concatenate([disc.jac_rows, eye_c, eye_c, nc + np.arange(self.n_var)])
-        cols = np.concatenate([disc.jac_cols, nz + eye_c, nz + nc + eye_c, np.arange(self.n_var)])
-        nnz = rows.size
-        tagged = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)),
-                               shape=(nc + self.n_var, self.n_var)).tocsc()
-        if tagged.nnz != nnz:
-            raise ValueError("the discretisation's Jacobian pattern has duplicate entries")
-        self._perm = tagged.data.astype(np.int64) - 1
+        self._perm = pattern.A_perm
         self._values = np.concatenate([np.zeros(disc.jac_rows.size), -np.ones(nc), np.ones(nc),
                                        np.ones(self.n_var)])
-        self.A = tagged
+        self.A = pattern.A.copy()
         self.A.data = self._values[self._perm]
         self.q_nu = np.full(2 * nc, self.penalty)
         self._first_node = None
-
-    def _P_positions(self, rows, cols):
-        """Positions in ``self.P.data`` of the entries (rows, cols) of its pattern."""
-        P = self.P
-        n = P.shape[0]
-        col_of = np.repeat(np.arange(n), np.diff(P.indptr))
-        keys = col_of.astype(np.int64) * n + P.indices
-        return np.searchsorted(keys, np.asarray(cols, np.int64) * n + np.asarray(rows, np.int64))
-
-    @staticmethod
-    def _row_pairs(rows, cols):
-        """Index pairs (a, b) of Jacobian entries on the same row with cols[a] <= cols[b]."""
-        order = np.argsort(rows, kind="stable")
-        counts = np.bincount(rows)
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        per_entry = counts[rows[order]]
-        a = np.repeat(order, per_entry)
-        offset = np.arange(a.size) - np.repeat(np.cumsum(per_entry) - per_entry, per_entry)
-        b = order[starts[rows[a]] + offset]
-        keep = cols[a] <= cols[b]
-        return a[keep], b[keep]
 
     @staticmethod
     def _variable_bounds(prob, disc):

@@ -25,7 +25,10 @@ def register(sub):
                     help="initial guess: auto (default), multistart, straight, and each model's named shapes "
                          "(glidermpc.glider.pullup.STRATEGIES, RIGID_STRATEGIES); checked before the solve")
     pu.add_argument("--multistart", action="store_true",
-                    help="try every initial guess and keep the cheapest converged (= --strategy multistart)")
+                    help="try every initial guess and keep the cheapest converged (= --strategy multistart): "
+                         "each start gets 40 iterations, and goes on only while its cost is below the best "
+                         "converged one's; prints every start's status, cost and iterations and the distinct "
+                         "branches found (--json: 'attempts' and counters.branches)")
     acc = number("--accuracy", 1e-8, 0.1, hi_open=True, why="a relative tolerance")
     pu.add_argument("--accuracy", type=acc, default=None, metavar="TOL",
                     help=f"relative accuracy asked of the schedule (solve_pullup's accuracy=TOL): the grid is "

@@ -374,7 +374,7 @@ def _start_names(problem, strategy, table):
     return names
 
 
-def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=None, solver: str = "osqp",
+def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=None, solver: str = "ipm",
                  transcription=None, settings: SCPSettings | None = None, fly_out: bool = True,
                  progress=None, accuracy: float | None = None) -> Result:
     """Solve a pull-up by SCP and return its :class:`~glidermpc.ocp.result.Result`.
@@ -395,12 +395,17 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
           (:mod:`glidermpc.glider.continuation`).
         * ``multistart``: every start of the table (8 structurally different ones), keeping
           the cheapest converged; ``result.counters["branches"]`` lists the distinct optima
-          found, with the starts that reached each.
+          found, with the starts that reached each, and ``result.message`` names them when
+          there are several. Each start first gets :data:`MULTISTART_TRIAL_ITERATIONS`
+          iterations; one still running then goes on to ``settings.max_iterations`` only while
+          its cost is below the best converged start's (it might find a cheaper branch), and
+          is otherwise stopped (``Attempt.stopped_early``, with the cost it had).
         * a shape name: that start alone.
     guess : tuple of ndarray, optional
         Your own initial states and controls on the transcription's nodes.
-    solver : {"osqp", "clarabel", "cvxpy"}
-        QP backend.
+    solver : {"ipm", "osqp", "clarabel", "cvxpy"}
+        QP backend (see :data:`~glidermpc.ocp.qp.backends.BACKENDS`; default the banded
+        interior-point method).
     transcription : optional
         Default :class:`~glidermpc.ocp.shooting.MultipleShooting` with first-order hold.
     settings : SCPSettings, optional
@@ -418,8 +423,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     Returns
     -------
     Result
-        ``strategy`` names the start that found it; ``attempts`` lists every start tried
-        (shape, status, cost, iterations; continuation adds its tf steps);
+        ``strategy`` names the start that found it; ``attempts`` lists every start tried as an
+        :class:`Attempt` (start, status, cost, iterations, time, branch; a compound start's own
+        solves in ``steps``; a converged start's schedule in ``result``), and the JSON export
+        carries them under ``"attempts"``;
         ``counters["branches"]`` the distinct converged optima; ``counters["discretisation_error"]``
         the estimated cost error of the grid (and with ``accuracy`` the measured one).
     """

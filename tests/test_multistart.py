@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from glidermpc.glider.pullup import (MULTISTART_TRIAL_ITERATIONS, STRATEGIES, Attempt, report_problem,
-                                     solve_pullup)
+from glidermpc.glider.pullup import (MULTISTART_TRIAL_ITERATIONS, STRATEGIES, Attempt, guess_for_shape,
+                                     report_problem, solve_pullup)
 from glidermpc.verify import certify_schedule
 
 R = 100.0          # the report's Ralpha = RU
@@ -179,3 +179,28 @@ def test_cli_multistart_json_has_the_attempts(tmp_path, capsys):
     assert len(d["attempts"]) == 8 and {a["start"] for a in d["attempts"]} == set(STRATEGIES["multistart"])
     costs = sorted(b["cost"] for b in d["counters"]["branches"])
     assert d["cost"] == pytest.approx(costs[0], rel=1e-6) and len(costs) >= 2
+
+
+@pytest.mark.slow
+def test_tf90_second_branch_exists_above_the_kept_one():
+    # at tf = 90 s the starts that multistart stops at the trial budget (light-first at 0.75)
+    # sit on a second branch: the light-first optimum of 60 s (0.8407), stretched to 90 s, ends
+    # there, at about 0.717 (IPOPT from a straight line: 0.73, issue #15), twice the kept 0.341
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.ocp.scp import SCPSettings
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    kept = solve_pullup(report_problem(tf=90.0), strategy="multistart", fly_out=False)
+    p60 = report_problem(tf=60.0)
+    r60 = solve_pullup(p60, guess=guess_for_shape("light-first", MultipleShooting().discretize(p60)), fly_out=False)
+    assert r60.success and r60.cost > 2.0 * solve_pullup(report_problem(tf=60.0), fly_out=False).cost
+    p90 = report_problem(tf=90.0)
+    guess = transfer_guess(r60, MultipleShooting().discretize(p90))
+    other = solve_pullup(p90, guess=guess, settings=SCPSettings(max_iterations=200))
+    assert other.success
+    assert 0.6 < other.cost < 0.8 and other.cost > 2.0 * kept.cost
+    assert other.cost == pytest.approx(_quadrature_cost(other), rel=1e-6)
+    assert _scaled_target_error(other) < 1e-5
+    assert certify_schedule(other, costates="estimated").passed
+    stopped = [a for a in kept.attempts if a.stopped_early]
+    assert stopped and all(a.cost > kept.cost for a in stopped)

@@ -158,9 +158,12 @@ def campaign(args, seeds):
         with open(Path(tmp) / "c" / "runs.csv", newline="") as fh:
             table = list(csv.DictReader(fh))
         run_wall = sorted(float(r["run_wall_s"]) for r in table)
+        run_cpu = [float(r["run_cpu_s"]) for r in table if r.get("run_cpu_s") not in (None, "")]
         return {"seeds": seeds, "wall_s": wall, "exit_code": p.returncode, "runs": len(table),
                 "successes": sum(r["success"].lower() == "true" for r in table),
                 "run_wall_median_s": run_wall[len(run_wall) // 2] if run_wall else None,
+                "run_wall_sum_s": sum(run_wall), "run_cpu_sum_s": sum(run_cpu) if run_cpu else None,
+                "run_cpu_median_s": sorted(run_cpu)[len(run_cpu) // 2] if run_cpu else None,
                 "command": " ".join(cmd[1:]).replace(str(tmp), "TMP")}
 
 
@@ -178,6 +181,18 @@ def campaign_part(args, out):
           f"a run's median wall in its worker {big['run_wall_median_s']:.3f} s")
     print(f"throughput {1 / per_run:.2f} runs/s on {args.workers} workers; 1000 seeds "
           f"{'took' if n == 1000 else 'would take'} {t1000:.0f} s ({t1000 / 60:.1f} min; target 5 min)")
+    if big["run_cpu_sum_s"]:
+        # what the same campaign needs of W cores it has to itself: the runs' CPU time shared by the
+        # workers, plus what is not runs (start-up, plan, summary), measured by the 2-seed campaign
+        fixed = small["wall_s"] - small["run_wall_sum_s"] / args.workers
+        cpu1000 = big["run_cpu_median_s"] * 1000
+        proj = fixed + cpu1000 / args.workers
+        out["campaign"].update(run_cpu_median_s=big["run_cpu_median_s"], fixed_not_runs_s=fixed,
+                               t1000_on_free_cores_s=proj)
+        print(f"a run's median CPU time {big['run_cpu_median_s']:.3f} s (wall in its worker "
+              f"{big['run_wall_median_s']:.3f} s: the machine's load); on {args.workers} cores of its own 1000 "
+              f"seeds would take about {fixed:.0f} s + 1000 x {big['run_cpu_median_s']:.3f} s / {args.workers} = "
+              f"{proj:.0f} s ({proj / 60:.1f} min)")
 
 
 def main():

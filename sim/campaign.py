@@ -179,12 +179,13 @@ ROW_COLUMNS = (
     "max_abs_alpha_deg", "time_beyond_margin_s", "pilot_theta_error_deg", "pilot_bladder_error_cc",
     "terminal_V_error_mps", "terminal_theta_error_deg", "terminal_alpha_error_deg", "terminal_W_error_N",
     "depth_overshoot_m", "pump_volume_cc", "pump_energy_J", "fallbacks", "max_violation",
-    "mpc_step_median_s", "mpc_step_p95_s", "mpc_step_max_s", "run_wall_s", "flight_s", "ekf_b_W_N", "ekf_b_X_mm",
+    "mpc_step_median_s", "mpc_step_p95_s", "mpc_step_max_s", "run_wall_s", "run_cpu_s", "flight_s", "ekf_b_W_N",
+    "ekf_b_X_mm",
     "traceback",
 )
 
 
-def flat_row(metrics: dict, seed: int, controller: str, wall_s: float, biases=None) -> dict:
+def flat_row(metrics: dict, seed: int, controller: str, wall_s: float, biases=None, cpu_s: float = math.nan) -> dict:
     """One table row of a run's metrics (:func:`sim.metrics.evaluate`), units in the column names.
 
     Parameters
@@ -199,6 +200,9 @@ def flat_row(metrics: dict, seed: int, controller: str, wall_s: float, biases=No
         Wall-clock time of the run [s].
     biases : dict, optional
         The filter's last ``b_W`` [N] and ``b_X`` [m]; None: NaN columns.
+    cpu_s : float
+        CPU time of the run's process over the run [s] (on a shared machine the steadier measure
+        of what a run costs; NaN: not measured).
     """
     te, pe = metrics["terminal_error"], metrics["pilot_error"]
     st = metrics.get("mpc_step_time_s") or {}
@@ -213,7 +217,7 @@ def flat_row(metrics: dict, seed: int, controller: str, wall_s: float, biases=No
            "pump_energy_J": metrics["pump_energy_j"], "fallbacks": int(metrics["fallbacks"]),
            "max_violation": metrics.get("max_violation") if metrics.get("max_violation") is not None else math.nan,
            "mpc_step_median_s": st.get("median", math.nan), "mpc_step_p95_s": st.get("p95", math.nan),
-           "mpc_step_max_s": st.get("max", math.nan), "run_wall_s": float(wall_s),
+           "mpc_step_max_s": st.get("max", math.nan), "run_wall_s": float(wall_s), "run_cpu_s": float(cpu_s),
            "flight_s": metrics["cycles"] * metrics["cycle_s"],
            "ekf_b_W_N": biases["b_W"] if biases else math.nan,
            "ekf_b_X_mm": biases["b_X"] * 1e3 if biases else math.nan, "traceback": ""}
@@ -352,12 +356,13 @@ def run_one(scenario, controller: str, seed: int, schedule=None, problem=None, o
     **loop_options
         Passed to :func:`sim.closed_loop.run_closed_loop`.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         ctrl = make_controller(controller, scenario, schedule=schedule, problem=problem)
         res = run_closed_loop(scenario, ctrl, seed=seed, reference=schedule, **loop_options)
         m = res.metrics()
-        row = flat_row(m, seed, controller, time.perf_counter() - t0, res.ekf_biases[-1] if res.ekf_biases else None)
+        row = flat_row(m, seed, controller, time.perf_counter() - t0, res.ekf_biases[-1] if res.ekf_biases else None,
+                       cpu_s=time.process_time() - c0)
         if og1 and out_dir is not None:
             from pathlib import Path
 
@@ -500,6 +505,7 @@ def summarise_table(df, scenario_name: str = "") -> dict:
                             "p95": spread(d["mpc_step_p95_s"])["p95"], "max": spread(d["mpc_step_max_s"])["max"]}
                            if spread(d["mpc_step_median_s"]) else None),
             "run_wall_s": spread(d["run_wall_s"]),
+            "run_cpu_s": spread(d["run_cpu_s"]) if "run_cpu_s" in d else None,
         }
     for i, a in enumerate(names):
         for b in names[i + 1:]:

@@ -95,6 +95,7 @@ def test_run_batch_writes_each_row_and_batches_balance_the_workers(tmp_path):
     assert [(r["controller"], r["seed"]) for r in rows] == [("slocum-pd", 4), ("slocum-pd", 2)]
     assert camp.finished_runs(tmp_path) == {("slocum-pd", 4), ("slocum-pd", 2)}
     assert all(r["flight_s"] == 8.0 for r in rows)
+    assert all(0.0 < r["run_cpu_s"] and 0.0 < r["run_wall_s"] for r in rows)
     for n_jobs, workers in ((1, 2), (7, 2), (100, 2), (1000, 2), (3000, 16), (5, 512)):
         b = batch_size(n_jobs, workers)
         assert 1 <= b <= 8

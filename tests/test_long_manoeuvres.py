@@ -87,3 +87,26 @@ def test_tf_path_is_geometric():
     path = tf_path(40.0, 300.0, 2.0)
     assert path[-1] == pytest.approx(300.0)
     assert all(b / a <= 2.0 + 1e-12 for a, b in zip([40.0] + path[:-1], path))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tf", [90.0, 300.0])
+def test_point_mass_long_tf_with_a_bounded_pump(tf):
+    # a Slocum pump's 40 cc/s (shortest feasible tf 30.77 s): continuation's steps then take
+    # 15-85 iterations, beyond the default's first round, and go on instead of giving up
+    from glidermpc.glider.units import U_from_pump_rate_ccps, pump_rate_ccps_from_U
+    from glidermpc.ocp.scp import SCPSettings
+
+    bound = U_from_pump_rate_ccps(40.0)
+    r = solve_pullup(report_problem(tf=tf, pump_max=bound))
+    assert r.status == "converged" and r.strategy == "continuation"
+    assert float(np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max()) <= 40.0 * (1 + 1e-6)
+    assert r.cost == pytest.approx(_quadrature_cost(r), rel=1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+    assert r.cost > solve_pullup(report_problem(tf=tf), fly_out=False).cost     # the bound costs effort
+    if tf == 90.0:
+        # the shaped start alone, given iterations enough, reaches the same optimum
+        direct = solve_pullup(report_problem(tf=tf, pump_max=bound), strategy="dive-then-climb",
+                              settings=SCPSettings(max_iterations=200), fly_out=False)
+        assert direct.status == "converged" and direct.cost == pytest.approx(r.cost, rel=1e-6)

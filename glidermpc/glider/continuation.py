@@ -28,13 +28,14 @@ __all__ = ["rate_indices", "transfer_guess", "problem_at_tf", "tf_path", "contin
            "CONTINUATION_DEFAULTS"]
 
 #: Continuation settings: largest tf ratio of one step, intervals and RK4 substep [s] of the
-#: intermediate steps (by model class name), and the iteration budget of each step. The ratios
+#: intermediate steps (by model class name), and the iteration budget of each step (unbounded,
+#: a step takes 5-10 iterations; with a pump bound of 40 cc/s, 15-85). The ratios
 #: are measured: the rigid body (pump held) walks from 90 s to any tf up to 270 s in one step
 #: (4-6 iterations on the problem's grid, the same optima to 7 digits as steps of 2), the point
 #: mass needs steps of 2 (with 3, tf = 120, 250 and 300 s do not converge).
 CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}, "N": 50,
                          "max_substep": {"PointMassModel": 2.0, "RigidBodyModel": 0.25},
-                         "max_iterations": 40, "coarse_last": False}
+                         "max_iterations": 100, "coarse_last": False}
 
 
 def rate_indices(model):

@@ -74,7 +74,10 @@ LONG_TF = {"PointMassModel": 60.0, "RigidBodyModel": 90.0}
 #: walk to 300 s one step more: 2.4 s against 0.7 s).
 ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
 
-#: Iteration budget of a start that the default strategy may follow by another [-].
+#: Iterations each start of the default strategy gets in its first round [-] (a strategy of one
+#: start runs it to the end). When none converges within them, the starts go on in the same
+#: order until one converges: a start that needs more (continuation with the pump bounded, say)
+#: is not thrown away for a worse one.
 TRIAL_ITERATIONS = 40
 
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
@@ -539,12 +542,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if progress is not None:
             progress(f"start {a.start!r}: {a.status}, cost {a.cost:.6g}, {a.iterations} iterations{note}")
 
-    # round 1: every start in turn (multistart: each for the trial budget only)
+    # round 1: every start in turn, each for the trial budget only (a single start runs to the end)
     attempts, solvers, held = [], {}, []
-    pause = MULTISTART_TRIAL_ITERATIONS if multistart else None
-    for i, name in enumerate(names):
-        last = i == len(names) - 1
-        budget = None if (last or multistart) else TRIAL_ITERATIONS
+    pause = MULTISTART_TRIAL_ITERATIONS if multistart else (TRIAL_ITERATIONS if len(names) > 1 else None)
+    budget = None
+    for name in names:
         t_a = time.perf_counter()
         steps = []
         try:
@@ -575,22 +577,29 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             # converged: done; infeasible: the verdict is the problem's (the penalty could not
             # shrink the defects any more), not the start's: another start would only repeat it
             break
-    # round 2 (multistart): a start still running goes on only while it could beat the best
-    for a in sorted(held, key=lambda a: a.cost):
+    # round 2: the starts still running. multistart: the nearly feasible and cheapest first, each
+    # only while it could beat the best converged; otherwise in the strategy's order until one converges
+    if multistart:
+        held.sort(key=lambda a: (solvers[id(a)].defect_norm > 1e-3, a.cost))
+    for a in held:
         s = solvers[id(a)]
-        best_cost = min((b.cost for b in attempts if b.converged), default=math.inf)
-        if a.cost >= best_cost:
-            a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
-            a.message = (f"stopped after the trial budget of {a.iterations} iterations: cost {a.cost:.6g} "
-                         f"above the best converged start's {best_cost:.6g} (defect {s.defect_norm:.1e})")
-            if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
-                a.steps[-1]["status"] = a.status
-            report(a, " (stopped: above the best converged)")
+        best = min((b for b in attempts if b.converged), key=lambda b: b.cost, default=None)
+        infeasible = any(b.status == Status.INFEASIBLE.value for b in attempts)
+        if multistart and best is not None and a.cost >= best.cost:
+            why = f"cost {a.cost:.6g} above the best converged start's {best.cost:.6g}"
+        elif not multistart and (best is not None or infeasible):
+            why = f"start {best.start!r} converged" if best is not None else "the problem is infeasible"
+        else:
+            t_a = time.perf_counter()
+            s.run()
+            _update_attempt(a, s, time.perf_counter() - t_a)
+            report(a, " (continued past the trial budget)")
             continue
-        t_a = time.perf_counter()
-        s.run()
-        _update_attempt(a, s, time.perf_counter() - t_a)
-        report(a, " (continued past the trial budget)")
+        a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
+        a.message = f"stopped after the trial budget of {a.iterations} iterations: {why} (defect {s.defect_norm:.1e})"
+        if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
+            a.steps[-1]["status"] = a.status
+        report(a, f" (stopped: {why})")
     if not solvers:
         raise RuntimeError(f"no initial guess could be built: {[a.to_dict() for a in attempts]}")
     # the cheapest branch, from its first start in the table's order (its starts agree to

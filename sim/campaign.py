@@ -17,7 +17,7 @@ from .controllers import CONTROLLERS, make_controller
 
 __all__ = ["run_campaign", "summarise", "format_summary", "ROW_COLUMNS", "flat_row", "error_row", "run_one",
            "write_part", "finished_runs", "load_table",
-           "run_batch", "warm_up", "wilson_interval", "mcnemar_exact", "summarise_table",
+           "run_batch", "wilson_interval", "mcnemar_exact", "summarise_table",
            "format_table_summary", "campaign_figures"]
 
 
@@ -395,36 +395,6 @@ def run_batch(scenario, jobs, schedule=None, problem=None, out_dir=None, og1: bo
         As for :func:`run_one`.
     """
     return [run_one(scenario, c, int(s), schedule, problem, out_dir, og1, **loop_options) for c, s in jobs]
-
-
-def warm_up(scenario) -> float:
-    """Load what a run needs (modules, compiled kernels) in this process; returns the time taken [s].
-
-    A campaign's workers call it while the offline plan is being solved, so that their first run
-    does not pay for imports and numba's cache loads. It flies one cycle of ``slocum-pd`` (the
-    world, the plant's kernel, the EKF, the metrics) and one RK4 interval of the scenario's model
-    with and without sensitivities, zero- and first-order hold (the MPC's and the replay's).
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The campaign's scenario.
-    """
-    t0 = time.perf_counter()
-    import glidermpc.ocp.mpc  # noqa: F401 - imported for its side effect: loaded before the first run
-    from glidermpc.ocp.integrate import rk4_interval
-
-    from .controllers import SlocumPD
-
-    res = run_closed_loop(scenario, SlocumPD(scenario), seed=0, duration=scenario.run.cycle, record_plans=False)
-    res.metrics()
-    model = scenario.model
-    x0 = np.asarray(scenario.boundary_states()[0], float)[None, :]
-    u0 = np.zeros((1, model.n_u))
-    for foh in (False, True):
-        for sens in (False, True):
-            rk4_interval(model, x0, u0, u0, np.array([1.0]), 2, foh=foh, sensitivities=sens)
-    return time.perf_counter() - t0
 
 
 # -- statistics -------------------------------------------------------------------------------------

@@ -106,21 +106,21 @@ def run(args) -> int:
     todo = [(c, s) for s in seeds for c in args.controllers]
     done = camp.finished_runs(out) if args.resume else set()
     todo = [job for job in todo if job not in done]
+    schedule = problem = None
+    if any(c != "slocum-pd" for c in args.controllers) and todo:
+        from sim.planning import offline_problem, offline_schedule
+
+        # solved before the cluster starts, so that a command that stops while planning (Ctrl-C, an error)
+        # has spawned no worker; overlapping the two would save about a second of the start-up
+        problem = offline_problem(scenario)
+        schedule = offline_schedule(scenario, problem=problem)
+        print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)", flush=True)
     code = 0
     interrupted = False
-    schedule = problem = None
     if todo:
         try:
-            # the workers start, and load what a run needs, while this process solves the plan
-            pool = _Pool(args, scenario, camp)
+            pool = _Pool(args)
             try:
-                if any(c != "slocum-pd" for c in args.controllers):
-                    from sim.planning import offline_problem, offline_schedule
-
-                    problem = offline_problem(scenario)
-                    schedule = offline_schedule(scenario, problem=problem)
-                    print(f"offline plan  {schedule.status}: {schedule.message} ({schedule.solve_time_s:.1f} s)",
-                          flush=True)
                 _fly(args, pool, scenario, schedule, problem, todo, out, camp)
             finally:
                 pool.close()
@@ -151,10 +151,9 @@ def run(args) -> int:
 
 
 class _Pool:
-    """The dask client (a LocalCluster of ``--workers`` processes, or ``--scheduler``), its workers
-    warming up (:func:`sim.campaign.warm_up`) from the moment they start."""
+    """The dask client: a LocalCluster of ``--workers`` processes, or ``--scheduler``."""
 
-    def __init__(self, args, scenario, camp):
+    def __init__(self, args):
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
         from dask.distributed import Client, LocalCluster
@@ -167,10 +166,8 @@ class _Pool:
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                         silence_logs=50)
             self.client = Client(self.cluster)
-        workers = list(self.client.scheduler_info().get("workers", {}))
+        workers = self.client.scheduler_info().get("workers", {})
         self.n_workers = max(1, len(workers) or (args.workers or 1))
-        self.warm = [self.client.submit(camp.warm_up, scenario, workers=[w], allow_other_workers=False, pure=False,
-                                        key=f"warm-up-{i}") for i, w in enumerate(workers)]
 
     def close(self):
         try:
@@ -216,7 +213,6 @@ def _fly(args, pool, scenario, schedule, problem, todo, out, camp) -> int:
             if bar is not None:
                 bar.set_postfix(failed=failed, refresh=False)
                 bar.update(len(futures[fut]))
-        del pool.warm[:]
     finally:
         if bar is not None:
             bar.close()

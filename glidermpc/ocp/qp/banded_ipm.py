@@ -416,12 +416,34 @@ class BandedKKT:
 
     def solve(self, P_val, J_val, q, b, lo, hi, tol=IPM_TOLERANCE, max_iter=IPM_MAX_ITERATIONS, feasible=False,
               z0=1.0):
-        """Solve one QP of this pattern: ``(status, iterations, d, lam, y_box)``.
+        """Solve one QP of this pattern.
 
-        ``P_val`` and ``J_val`` are the values at the positions given at set-up; status 0
-        solved, 1 iteration limit, 2 numerical failure, 3 the equalities stall against the bounds.
-        ``feasible`` says the QP is feasible by construction (an elastic one): no stall test.
-        ``z0`` is the bounds' first multiplier.
+        Parameters
+        ----------
+        P_val, J_val : ndarray
+            Values of the Hessian's upper triangle and of the equality rows, at the positions
+            given at set-up.
+        q : ndarray
+            Linear term.
+        b : ndarray
+            Right-hand side of the equalities ``J d = b``.
+        lo, hi : ndarray
+            Bounds of the variables (infinite sides allowed; ``lo == hi`` fixes one).
+        tol : float
+            Relative tolerance of the residuals and the complementarity.
+        max_iter : int
+            Iteration limit.
+        feasible : bool
+            The QP is feasible by construction (an elastic one): no stall test.
+        z0 : float
+            First value of the bounds' multipliers.
+
+        Returns
+        -------
+        tuple
+            ``(status, iterations, d, lam, y_box)``: status 0 solved, 1 iteration limit,
+            2 numerical failure, 3 the equalities stall against the bounds; the step, the
+            equalities' multipliers and the bounds' (upper minus lower).
         """
         n, m = self.n, self.m
         d = np.zeros(n)

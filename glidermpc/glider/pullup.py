@@ -126,7 +126,8 @@ class Attempt(Mapping):
         For a converged start, its branch: the index into ``counters["branches"]`` (0 the
         cheapest).
     result : Result or None
-        A converged start's schedule (not flown out), to inspect a branch that was not kept.
+        A converged start's schedule, to inspect a branch that was not kept (not flown out);
+        for the kept start, the result :func:`solve_pullup` returned.
     """
 
     start: str
@@ -609,8 +610,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     found = branches(attempts)
     for a in conv:
         a.branch = next(k for k, b in enumerate(found) if a.start in b["starts"])
-        a.result = solvers[id(a)].result(a.start)
     chosen = next(a for a in conv if a.branch == 0) if conv else ran[0]
+    for a in conv:
+        if a is not chosen:                  # the kept start's is the result returned (below)
+            a.result = solvers[id(a)].result(a.start)
     sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined
     sched.counters["branches"] = found
     if len(found) > 1:
@@ -631,6 +634,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     sched.solve_time_s = time.perf_counter() - t0
     if fly_out:
         sched.fly_out(model=WithPosition(problem.model))
+    if chosen.converged:
+        chosen.result = sched
     return sched
 
 

@@ -259,7 +259,7 @@ class BandedIPMBackend(OSQPBackend):
                         and np.all(A.data[box] == 1.0))
             if identity and np.array_equal(data.l[:nc], data.u[:nc]):
                 Pc = P.tocoo()
-                kkt = BandedKKT(n, nc, Pc.row, Pc.col, rows[~box], cols[~box])
+                kkt = BandedKKT.for_pattern(n, nc, Pc.row, Pc.col, rows[~box], cols[~box])
                 if kkt.suitable:
                     found = (kkt, ~box)
         self._patterns[key] = found

@@ -38,6 +38,7 @@ STALL_WINDOW = 6
 STALL_RATIO = 0.9
 
 _COMPILED = {}
+_ORDERINGS = {}
 
 
 def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, b, lo, hi, fixed,
@@ -413,6 +414,19 @@ class BandedKKT:
         self.n_band = nb
         self.bandwidth = int(np.abs(band_pos[rows] - band_pos[cols]).max())
         self.suitable = self.bandwidth <= MAX_BANDWIDTH
+
+    @classmethod
+    def for_pattern(cls, n, m, P_row, P_col, J_row, J_col):
+        """The pattern's ordering, built once per pattern in the process (a repeated solve, a
+        multistart's starts and a continuation's steps share it)."""
+        from glidermpc.ocp.qp.assemble import _pattern_key
+
+        key = _pattern_key(n, m, P_row, P_col, J_row, J_col)
+        if key not in _ORDERINGS:
+            if len(_ORDERINGS) >= 16:
+                _ORDERINGS.pop(next(iter(_ORDERINGS)))
+            _ORDERINGS[key] = cls(n, m, P_row, P_col, J_row, J_col)
+        return _ORDERINGS[key]
 
     def solve(self, P_val, J_val, q, b, lo, hi, tol=IPM_TOLERANCE, max_iter=IPM_MAX_ITERATIONS, feasible=False,
               z0=1.0):

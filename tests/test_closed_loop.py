@@ -425,8 +425,9 @@ def test_open_loop_replay_fails_or_does_measurably_worse_on_the_same_seeds_when_
     rates from the recorded runs (sim.campaign.run_one rows): open-loop replay and slocum-pd
     succeed measurably less often than the offset-free MPC (exact McNemar, p < 0.01).
 
-    Measured (``glidermpc campaign --scenario slocum-shallow-uncertain --seeds 100``): MPC 98 %
-    (Wilson 93.0-99.4 %), open loop 24 %, slocum-pd 26 %; McNemar p 1e-22 and 4e-22.
+    Measured (``glidermpc campaign --scenario slocum-shallow-uncertain --seeds 100``): MPC 99 %
+    (Wilson 94.6-99.8 %; seed 50 misses the climb pitch by 2.46 deg), open loop 24 %, slocum-pd
+    26 %; McNemar p 5e-23 and 2e-22.
     """
     from sim.campaign import mcnemar_exact, run_one
 
@@ -621,7 +622,8 @@ def test_on_the_uncertain_deep_slocum_the_mpc_keeps_the_margin_where_open_loop_f
     commanded climb on at least 19; open-loop replay succeeds measurably less often (exact
     McNemar, p < 0.01). Before the margin was tightened in the prediction (and the density
     error pivoted at the inflexion) the MPC succeeded on 4 of seeds 0-9, every failure past the
-    7 deg margin."""
+    7 deg margin. Measured (``glidermpc campaign --scenario slocum-deep-uncertain --seeds 100``):
+    MPC 99 % (Wilson 94.6-99.8 %; seed 85, 7.38 deg for 0.5 s), open loop 23 %, slocum-pd 0 %."""
     from sim.campaign import mcnemar_exact, run_one
 
     sc = load_scenario("slocum-deep-uncertain")

@@ -84,6 +84,8 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
     dd_a = np.empty(n)
     dz_lo_a = np.empty(n)
     dz_hi_a = np.empty(n)
+    c_lo = np.empty(n)
+    c_hi = np.empty(n)
     status = 1
     it = 0
     history = np.full(max_iter + 1, np.inf)
@@ -125,19 +127,12 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
                        fixed, reg):
             status = 2
             break
-        # predictor (affine) direction
+        # predictor (affine) direction: complementarity targets 0
         for i in range(n):
-            c_lo = -s_lo[i] * z_lo[i]
-            c_hi = -s_hi[i] * z_hi[i]
-            rhs[i] = 0.0 if fixed[i] else -rd[i] + c_lo / s_lo[i] * has_lo[i] - c_hi / s_hi[i] * has_hi[i]
-        for k in range(m):
-            rhs[n + k] = -rp[k]
-        _solve_refined(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
-                       fixed, rhs, sol, work)
-        for i in range(n):
-            dd_a[i] = sol[i]
-            dz_lo_a[i] = (-s_lo[i] * z_lo[i] - z_lo[i] * sol[i]) / s_lo[i] * has_lo[i]
-            dz_hi_a[i] = (-s_hi[i] * z_hi[i] + z_hi[i] * sol[i]) / s_hi[i] * has_hi[i]
+            c_lo[i] = -s_lo[i] * z_lo[i] * has_lo[i]
+            c_hi[i] = -s_hi[i] * z_hi[i] * has_hi[i]
+        _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
+                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a)
         alpha = min(1.0, _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd_a, dz_lo_a, dz_hi_a))
         mu_aff = 0.0
         for i in range(n):
@@ -147,23 +142,13 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
                 mu_aff += (s_hi[i] - alpha * dd_a[i]) * (z_hi[i] + alpha * dz_hi_a[i])
         mu_aff = mu_aff / max(n_bounds, 1)
         centring = (mu_aff / mu) ** 3 if mu > 0 else 0.0
-        # corrector
+        # corrector: centred targets, with the predictor's second-order term
         target = centring * mu
         for i in range(n):
-            c_lo = (target - s_lo[i] * z_lo[i] - dd_a[i] * dz_lo_a[i]) * has_lo[i]
-            c_hi = (target - s_hi[i] * z_hi[i] + dd_a[i] * dz_hi_a[i]) * has_hi[i]
-            dz_lo_a[i] = c_lo      # reuse the buffers for the corrector's complementarity targets
-            dz_hi_a[i] = c_hi
-            rhs[i] = 0.0 if fixed[i] else -rd[i] + (c_lo / s_lo[i] if has_lo[i] else 0.0) - \
-                (c_hi / s_hi[i] if has_hi[i] else 0.0)
-        for k in range(m):
-            rhs[n + k] = -rp[k]
-        _solve_refined(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
-                       fixed, rhs, sol, work)
-        for i in range(n):
-            dd_a[i] = sol[i]
-            dz_lo_a[i] = (dz_lo_a[i] - z_lo[i] * sol[i]) / s_lo[i] if has_lo[i] else 0.0
-            dz_hi_a[i] = (dz_hi_a[i] + z_hi[i] * sol[i]) / s_hi[i] if has_hi[i] else 0.0
+            c_lo[i] = (target - s_lo[i] * z_lo[i] - dd_a[i] * dz_lo_a[i]) * has_lo[i]
+            c_hi[i] = (target - s_hi[i] * z_hi[i] + dd_a[i] * dz_hi_a[i]) * has_hi[i]
+        _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
+                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a)
         alpha = min(1.0, 0.99 * _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd_a, dz_lo_a, dz_hi_a))
         for i in range(n):
             d[i] += alpha * dd_a[i]
@@ -183,6 +168,27 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
         if fixed[i]:
             y_box[i] = -rd[i] + z_lo[i] - z_hi[i]    # from stationarity: the fixed variable's bound carries it
     return status, it
+
+
+def _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
+               rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd, dz_lo, dz_hi):
+    """The Newton direction (dd, dz_lo, dz_hi, and dlam in ``sol[n:]``) for complementarity
+    targets c: s dz + z ds = c on each finite side (ds = dd below, -dd above)."""
+    for i in range(n):
+        v = -rd[i]
+        if has_lo[i]:
+            v += c_lo[i] / s_lo[i]
+        if has_hi[i]:
+            v -= c_hi[i] / s_hi[i]
+        rhs[i] = 0.0 if fixed[i] else v
+    for k in range(m):
+        rhs[n + k] = -rp[k]
+    _solve_refined(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
+                   fixed, rhs, sol, work)
+    for i in range(n):
+        dd[i] = sol[i]
+        dz_lo[i] = (c_lo[i] - z_lo[i] * sol[i]) / s_lo[i] if has_lo[i] else 0.0
+        dz_hi[i] = (c_hi[i] + z_hi[i] * sol[i]) / s_hi[i] if has_hi[i] else 0.0
 
 
 def _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd, dz_lo, dz_hi):
@@ -353,7 +359,7 @@ def _compiled():
         jit = numba.njit(cache=True)
         g = globals()
         for name in ("_step_length", "_put", "_factor", "_band_solve", "_kkt_times", "_kkt_solve",
-                     "_solve_refined"):
+                     "_solve_refined", "_direction"):
             g[name] = jit(g[name])
         _COMPILED["ipm"] = jit(_ipm)
     return _COMPILED["ipm"]

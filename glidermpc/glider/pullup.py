@@ -268,7 +268,7 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
                                  x_lo=x_lo, x_hi=x_hi, name=name)
 
 
-def guess_for_shape(shape: str, disc):
+def guess_for_shape(shape: str, disc, point_mass=None):
     """The initial guess of one strategy shape on a discretisation.
 
     Parameters
@@ -278,18 +278,23 @@ def guess_for_shape(shape: str, disc):
         :data:`~glidermpc.glider.guesses.RIGID_GUESS_SHAPES` (rigid body).
     disc : Discretization
         The transcription bound to the problem.
+    point_mass : Result, optional
+        For the rigid-body shapes that start from the 3-state optimum: that optimum, when
+        already solved (default :func:`point_mass_solution` of the problem).
     """
     if isinstance(disc.problem.model, RigidBodyModel):
         if shape not in RIGID_GUESS_SHAPES:
             raise ValueError(f"unknown rigid-body guess shape {shape!r}; one of {sorted(RIGID_GUESS_SHAPES)}")
-        point_mass = point_mass_solution(disc.problem) if shape in NEEDS_POINT_MASS else None
-        return RIGID_GUESS_SHAPES[shape](disc, point_mass)
+        if shape in NEEDS_POINT_MASS and point_mass is None:
+            point_mass = point_mass_solution(disc.problem)
+        return RIGID_GUESS_SHAPES[shape](disc, point_mass if shape in NEEDS_POINT_MASS else None)
     if shape not in GUESS_SHAPES:
         raise ValueError(f"unknown guess shape {shape!r}; one of {sorted(GUESS_SHAPES)}")
     return GUESS_SHAPES[shape](disc)
 
 
-def point_mass_solution(problem: OptimalControlProblem, r_alpha: float = 100.0, intervals: int = 50):
+def point_mass_solution(problem: OptimalControlProblem, r_alpha: float = 100.0, intervals: int = 50,
+                        settings: SCPSettings | None = None):
     """The 3-state optimum between a rigid-body problem's end glides, over its tf.
 
     Parameters
@@ -300,6 +305,8 @@ def point_mass_solution(problem: OptimalControlProblem, r_alpha: float = 100.0, 
         Ralpha of the 3-state problem, > 0.
     intervals : int
         Intervals of the 3-state solve, >= 2 (its result is interpolated onto the rigid grid).
+    settings : SCPSettings, optional
+        SCP settings of the 3-state solve (a smaller ``max_iterations`` gives up sooner).
 
     Raises
     ------
@@ -312,7 +319,7 @@ def point_mass_solution(problem: OptimalControlProblem, r_alpha: float = 100.0, 
     pm = report_problem(tf=problem.tf, N=intervals, r_alpha=r_alpha, V0=x0[0], gamma0=x0[2] - x0[1],
                         Wt0=x0[4] / p.m, Vf=xf[0], gammaf=xf[2] - xf[1], Wtf=xf[4] / p.m,
                         fixed_pump=fixed_pump, params=p)
-    sched = solve_pullup(pm, fly_out=False)
+    sched = solve_pullup(pm, fly_out=False, settings=settings)
     if not sched.success:
         raise RuntimeError(f"the 3-state problem behind the guess did not converge: {sched.message}")
     return sched
@@ -539,6 +546,22 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         U[:, 1] = np.gradient(X[:, 2], disc.t) if U.shape[0] == disc.n_nodes else np.diff(X[:, 2]) / np.diff(disc.t)
         return run(problem, transcription, disc, (X, U), budget, pause), [step]
 
+    point_mass = []          # the 3-state optimum behind the rigid body's mapped starts, solved once
+
+    def shape_guess(name, dsc):
+        if not (rigid and name in NEEDS_POINT_MASS and dsc.problem is problem):
+            return guess_for_shape(name, dsc)
+        if not point_mass:
+            try:
+                # a building block of a trial start: within multistart, the trial budget
+                st = SCPSettings(max_iterations=MULTISTART_TRIAL_ITERATIONS) if multistart else None
+                point_mass.append(point_mass_solution(problem, settings=st))
+            except RuntimeError as exc:
+                point_mass.append(exc)
+        if isinstance(point_mass[0], Exception):
+            raise RuntimeError(str(point_mass[0]))
+        return guess_for_shape(name, dsc, point_mass[0])
+
     def report(a, note=""):
         if progress is not None:
             progress(f"start {a.start!r}: {a.status}, cost {a.cost:.6g}, {a.iterations} iterations{note}")
@@ -558,7 +581,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             elif name == "fixed-pump":
                 s, steps = fixed_pump_start(budget, pause)
             else:
-                s = run(problem, transcription, disc, guess_for_shape(name, disc), budget, pause)
+                s = run(problem, transcription, disc, shape_guess(name, disc), budget, pause)
         except (RuntimeError, ValueError) as exc:   # a start that needs a solve of its own may fail
             if name == "user":
                 raise

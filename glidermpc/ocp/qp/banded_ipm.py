@@ -259,18 +259,21 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
             sign[pos[i]] = 1.0
     for k in range(m):
         sign[pos[n + k]] = -1.0
+    scaled = np.empty(w + 1)          # L[j, k] D[k] of the column being formed
     for j in range(nb):
+        k0 = max(0, j - w)
         dj = L[j, 0]
-        for k in range(max(0, j - w), j):
+        for k in range(k0, j):
             ljk = L[j, j - k]
-            dj -= ljk * ljk * L[k, 0]
+            scaled[j - k] = ljk * L[k, 0]
+            dj -= ljk * scaled[j - k]
         if not (dj * sign[j] > 0.0) or not np.isfinite(dj):
             return False
         L[j, 0] = dj
         for i in range(j + 1, min(nb, j + w + 1)):
             v = L[i, i - j]
-            for k in range(max(0, i - w), j):
-                v -= L[i, i - k] * L[j, j - k] * L[k, 0]
+            for k in range(max(k0, i - w), j):
+                v -= L[i, i - k] * scaled[j - k]
             L[i, i - j] = v / dj
     return True
 

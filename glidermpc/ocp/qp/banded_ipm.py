@@ -132,7 +132,8 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
             c_lo[i] = -s_lo[i] * z_lo[i] * has_lo[i]
             c_hi[i] = -s_hi[i] * z_hi[i] * has_hi[i]
         _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
-                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a)
+                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a,
+                   False)
         alpha = min(1.0, _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd_a, dz_lo_a, dz_hi_a))
         mu_aff = 0.0
         for i in range(n):
@@ -148,7 +149,8 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
             c_lo[i] = (target - s_lo[i] * z_lo[i] - dd_a[i] * dz_lo_a[i]) * has_lo[i]
             c_hi[i] = (target - s_hi[i] * z_hi[i] + dd_a[i] * dz_hi_a[i]) * has_hi[i]
         _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
-                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a)
+                   rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd_a, dz_lo_a, dz_hi_a,
+                   True)
         alpha = min(1.0, 0.99 * _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd_a, dz_lo_a, dz_hi_a))
         for i in range(n):
             d[i] += alpha * dd_a[i]
@@ -171,9 +173,10 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
 
 
 def _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
-               rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd, dz_lo, dz_hi):
+               rd, rp, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, c_lo, c_hi, rhs, sol, work, dd, dz_lo, dz_hi, refine):
     """The Newton direction (dd, dz_lo, dz_hi, and dlam in ``sol[n:]``) for complementarity
-    targets c: s dz + z ds = c on each finite side (ds = dd below, -dd above)."""
+    targets c: s dz + z ds = c on each finite side (ds = dd below, -dd above). ``refine``: one
+    step of iterative refinement (the step taken needs it; the predictor's estimate does not)."""
     for i in range(n):
         v = -rd[i]
         if has_lo[i]:
@@ -183,8 +186,11 @@ def _direction(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col
         rhs[i] = 0.0 if fixed[i] else v
     for k in range(m):
         rhs[n + k] = -rp[k]
-    _solve_refined(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
-                   fixed, rhs, sol, work)
+    if refine:
+        _solve_refined(L, n, m, pos, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
+                       fixed, rhs, sol, work)
+    else:
+        _kkt_solve(L, n, m, pos, single, h_single, J_row, J_val, rhs, sol, work)
     for i in range(n):
         dd[i] = sol[i]
         dz_lo[i] = (c_lo[i] - z_lo[i] * sol[i]) / s_lo[i] if has_lo[i] else 0.0

@@ -491,10 +491,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         st = settings if budget is None else dataclasses.replace(
             settings, max_iterations=min(settings.max_iterations, budget))
         s = SCPSolver(prob, g, transcription=tr, solver=solver, settings=st, discretization=dsc)
-        if pause is None:
-            s.run()
-        else:
-            _advance(s, pause)
+        with np.errstate(all="ignore"):      # a start that diverges overflows; its status says so
+            if pause is None:
+                s.run()
+            else:
+                _advance(s, pause)
         return s
 
     def continuation_start(budget, pause=None):
@@ -615,7 +616,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             why = f"start {best.start!r} converged" if best is not None else "the problem is infeasible"
         else:
             t_a = time.perf_counter()
-            s.run()
+            with np.errstate(all="ignore"):
+                s.run()
             _update_attempt(a, s, time.perf_counter() - t_a)
             report(a, " (continued past the trial budget)")
             continue

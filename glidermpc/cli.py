@@ -213,7 +213,7 @@ def main(argv=None) -> int:
             return 0
         name = f"glidermpc {args.command}"
         check_outputs(parser, args)
-        if args.command not in ONE_SHOT_COMMANDS:
+        if args.command not in ONE_SHOT_COMMANDS or getattr(args, "solver", None) == "ipm":
             return _run(args)
         from glidermpc.ocp.kernels import use_compiled
 

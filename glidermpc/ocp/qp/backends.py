@@ -450,11 +450,13 @@ class CvxpyBackend:
                           time.perf_counter() - t0)
 
 
-BACKENDS = {"osqp": OSQPBackend, "ipm": BandedIPMBackend, "clarabel": ClarabelBackend, "cvxpy": CvxpyBackend}
+#: QP backends by name; ``auto`` is the banded method, which hands what it cannot take to OSQP.
+BACKENDS = {"auto": BandedIPMBackend, "ipm": BandedIPMBackend, "osqp": OSQPBackend, "clarabel": ClarabelBackend,
+            "cvxpy": CvxpyBackend}
 
 
 def make_backend(name: str, **options):
-    """A fresh backend by name: one of ``osqp``, ``ipm``, ``clarabel``, ``cvxpy``.
+    """A fresh backend by name: one of ``auto`` (= ``ipm``), ``ipm``, ``osqp``, ``clarabel``, ``cvxpy``.
 
     Parameters
     ----------

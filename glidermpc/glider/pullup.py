@@ -80,6 +80,11 @@ ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
 #: is not thrown away for a worse one.
 TRIAL_ITERATIONS = 40
 
+#: Scaled defect below which a start of the default strategy still running after its first
+#: round is taken as feasible and finished before the next start is tried [-] (continuation's
+#: last step with a 40 cc/s pump bound: 4e-6 and below after 40 iterations, converging in 50-70).
+FEASIBLE_DEFECT = 1e-5
+
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
 #: after them goes on (to the settings' ``max_iterations``) only while its cost is below the best
 #: converged one's: it might still find a cheaper branch. The others are stopped and reported
@@ -590,6 +595,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             if progress is not None:
                 progress(f"start {name!r}: could not be built ({exc})")
             continue
+        if not multistart and s.status is Status.RUNNING and s.defect_norm <= FEASIBLE_DEFECT:
+            # the default strategy takes the first start that converges: one already feasible
+            # and still improving is finished before the next is tried
+            with np.errstate(all="ignore"):
+                s.run()
         a = _attempt(name, s, time.perf_counter() - t_a, steps)
         attempts.append(a)
         solvers[id(a)] = s

@@ -267,6 +267,7 @@ def _shifted_model(base):
             self.x_scale = base.x_scale
             self.u_scale = base.u_scale
             self.shift = np.zeros(base.n_x)
+            self.zcm_offset = 0.0          # b_Z [m]: flown as the centre of mass Xcm + b_Z tan(theta)
             for name in ("default_tracking_weights", "default_terminal_tol"):
                 if hasattr(base, name):
                     setattr(self, name, getattr(base, name))
@@ -282,7 +283,17 @@ def _shifted_model(base):
             return base.project_to_domain(np.asarray(X, float) + self.shift, ref) - self.shift
 
         def _evaluate(self, x, u, jacobians):
-            return base._evaluate(x + self.shift, u, jacobians)
+            xe = x + self.shift
+            bz = self.zcm_offset
+            if not bz:
+                return base._evaluate(xe, u, jacobians)
+            tan = np.tan(xe[:, 2])
+            xe[:, 5] += bz * tan
+            f, A, B = base._evaluate(xe, u, jacobians)
+            if A is not None:
+                A = A.copy()
+                A[:, :, 2] += A[:, :, 5] * (bz * (1.0 + tan * tan))[:, None]
+            return f, A, B
 
         def speed(self, x):
             return base.speed(np.asarray(x, float) + self.shift)
@@ -382,12 +393,14 @@ class OffsetFreeMPC:
         self._tau = max(self._tau, tau)
         return self._tau
 
-    def _shift(self, bW, bX):
+    def _shift(self, bW, bX, bZ=0.0):
         from .trim import steady_at_pitch
 
         xs = steady_at_pitch(self.model.base, self.xf[2], self.xf[4] + bW, guess=self.xf + [0, 0, 0, 0, bW, bX])
         if xs is None:
             xs = self.xf + np.array([0, 0, 0, 0, bW, bX])
+        xs = np.array(xs, float)
+        xs[5] -= bZ * np.tan(self.xf[2])         # the battery's Xcm that, with b_Z, balances at the climb pitch
         return xs - self.xf
 
     def step(self, t, x_aug):
@@ -405,11 +418,13 @@ class OffsetFreeMPC:
         x_aug = np.asarray(x_aug, float)
         bW = float(x_aug[8]) if x_aug.size > 8 else 0.0
         bX = float(x_aug[9]) if x_aug.size > 9 else 0.0
+        bZ = float(x_aug[10]) if x_aug.size > 10 else 0.0         # EKFConfig.zcm_bias
         x = x_aug[:6].copy()
         x[4] += bW
         x[5] += bX
-        s = self._shift(bW, bX)
+        s = self._shift(bW, bX, bZ)
         self.model.shift[:] = s
+        self.model.zcm_offset = bZ
         self.bias_log.append((float(t), bW, bX))
         xi = x - s
         if getattr(self.mpc, "path", None) is not None:

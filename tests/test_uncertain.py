@@ -111,3 +111,34 @@ def test_the_density_error_is_the_offset_at_the_neutral_depth_and_the_gradient_p
     truth = Ocean(dataclasses.replace(tr.ocean, **calm), rng=0)
     for z in (zn - 10.0, zn, zn + 10.0):
         assert float(truth.rho(z) - nominal.rho(z)) == pytest.approx(0.2 - 0.004 * (z - zn), abs=1e-9)
+
+
+def test_the_filter_can_carry_a_zcm_offset_as_the_trim_it_acts_like():
+    """EKFConfig(trim_bias, zcm_bias): b_Z flies as the centre of mass Xcm + b_Z tan(theta)
+    (Zcm enters the pitch moment only with sin(theta)), its Jacobian is exact, and an initial
+    estimate without b_Z is padded with b_Z = 0 +- zcm_sd."""
+    import dataclasses
+
+    from glidermpc.glider.estimation import ZCM_STATES, AugmentedGliderModel, EKFConfig, GliderEKF
+    from glidermpc.glider.models import RigidBodyModel
+
+    sc = load_scenario("slocum-deep-uncertain")
+    m = AugmentedGliderModel(sc.model, trim_bias=True, zcm_bias=True)
+    assert m.state_names == ZCM_STATES and m.n_x == 11
+    x = np.array([0.35, 0.02, 0.4, 0.01, -1.0, -0.002, 20.0, 0.01, 0.1, 1e-4, 5e-4])
+    u = np.array([[1e-5, 0.01]])
+    f, A, _ = m.evaluate(x[None], u, jacobians=True)
+    deep = RigidBodyModel(dataclasses.replace(sc.vehicle, Zcm=sc.vehicle.Zcm + x[10]))
+    xm = x[:6].copy()
+    xm[4] += x[8]
+    xm[5] += x[9]
+    np.testing.assert_allclose(f[0, :6], deep.f(xm[None], u)[0], rtol=1e-9, atol=1e-12)
+    num = np.empty((11, 11))
+    for j in range(11):
+        d = np.zeros(11)
+        d[j] = 1e-7
+        num[:, j] = (m.f((x + d)[None], u)[0] - m.f((x - d)[None], u)[0]) / 2e-7
+    assert np.abs(num - A[0]).max() <= 1e-7 * np.abs(A[0]).max()
+    cfg = EKFConfig(trim_bias=True, zcm_bias=True, zcm_sd=1.4e-3)
+    ekf = GliderEKF(sc.model, np.zeros(10) + [0.48, 0.02, -0.45, 0, 2.6, 0.003, 600, 0, 0, 0], np.ones(10) * 1e-4, cfg)
+    assert ekf.x.size == 11 and ekf.P[10, 10] == pytest.approx(1.4e-3 ** 2) and "b_Z" in ekf.biases

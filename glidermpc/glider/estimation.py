@@ -55,12 +55,14 @@ from glidermpc.ocp.ekf import DiscreteEKF
 from glidermpc.ocp.model import Model
 from glidermpc.glider.models import RigidBodyModel
 
-__all__ = ["AUGMENTED_STATES", "TRIM_STATES", "CHANNELS", "EKFConfig", "AugmentedGliderModel", "GliderEKF",
+__all__ = ["AUGMENTED_STATES", "TRIM_STATES", "ZCM_STATES", "CHANNELS", "EKFConfig", "AugmentedGliderModel", "GliderEKF",
            "observability"]
 
 AUGMENTED_STATES = ("V", "alpha", "theta", "q", "W", "Xcm", "z", "w", "b_W")
 #: With ``EKFConfig.trim_bias``: the pitch-trim offset appended.
 TRIM_STATES = AUGMENTED_STATES + ("b_X",)
+#: With ``EKFConfig.trim_bias`` and ``EKFConfig.zcm_bias``: the centre-of-mass depth offset too.
+ZCM_STATES = TRIM_STATES + ("b_Z",)
 #: Measurement channels the filter understands, in the order of :attr:`EKFConfig.noise`.
 CHANNELS = ("depth", "pitch", "bladder_volume", "battery_position", "speed")
 
@@ -105,11 +107,19 @@ class EKFConfig:
     stuck_sigma: float = _f(4.0, "a repeated reading is stuck once the model says it moved this many noise stds [-]")
     trim_bias: bool = _f(False, "append the pitch-trim offset b_X (random walk) to the state")
     q_bX: float = _f(1e-12, "pitch-trim offset random walk [m^2/s]")
+    zcm_bias: bool = _f(False, "with trim_bias, append the centre-of-mass depth offset b_Z (random walk)")
+    q_bZ: float = _f(1e-12, "centre-of-mass depth offset random walk [m^2/s]")
+    zcm_sd: float = _f(1e-3, "prior std of b_Z when the initial estimate leaves it out [m]")
 
     def process_intensity(self) -> np.ndarray:
         """Diagonal of the process-noise spectral density, in ``AUGMENTED_STATES`` order."""
         q = [self.q_V, self.q_alpha, self.q_theta, self.q_q, self.q_W, self.q_Xcm, self.q_z, self.q_w, self.q_bW]
-        return np.array(q + ([self.q_bX] if self.trim_bias else []))
+        return np.array(q + ([self.q_bX] if self.trim_bias else []) + ([self.q_bZ] if self.has_zcm else []))
+
+    @property
+    def has_zcm(self) -> bool:
+        """True when the state carries b_Z (``zcm_bias`` with ``trim_bias``)."""
+        return bool(self.trim_bias and self.zcm_bias)
 
     def noise(self) -> dict:
         """Measurement noise std by channel."""
@@ -134,6 +144,11 @@ class AugmentedGliderModel(Model):
         The glider model.
     trim_bias : bool
         Append ``b_X``.
+    zcm_bias : bool
+        Append ``b_Z`` too (with ``trim_bias``): the rigid body flies with the centre of mass
+        ``Zcm + b_Z`` deep. Zcm enters the pitch moment only as ``-m g (Xcm cos(theta) + Zcm
+        sin(theta))``, so this is exactly the centre of mass ``Xcm + b_Z tan(theta)`` forward: a
+        trim offset whose sign flips from dive to climb, which one ``b_X`` cannot follow.
     """
 
     state_names = AUGMENTED_STATES
@@ -141,15 +156,17 @@ class AugmentedGliderModel(Model):
     control_names = ("UX", "UW")
     control_units = ("m/s", "N/s")
 
-    def __init__(self, base: RigidBodyModel, trim_bias: bool = False):
+    def __init__(self, base: RigidBodyModel, trim_bias: bool = False, zcm_bias: bool = False):
         self.base = base
         self.params = base.params
         self.trim_bias = bool(trim_bias)
-        self.x_scale = np.concatenate([base.x_scale, [1.0, 0.01, 0.5]] + ([[1e-3]] if trim_bias else []))
+        self.zcm_bias = bool(trim_bias and zcm_bias)
+        extra = (1 if trim_bias else 0) + (1 if self.zcm_bias else 0)
+        self.x_scale = np.concatenate([base.x_scale, [1.0, 0.01, 0.5], np.full(extra, 1e-3)])
         self.u_scale = base.u_scale
         if trim_bias:
-            self.state_names = TRIM_STATES
-            self.state_units = AugmentedGliderModel.state_units + ("m",)
+            self.state_names = ZCM_STATES if self.zcm_bias else TRIM_STATES
+            self.state_units = AugmentedGliderModel.state_units + ("m",) * extra
 
     def _evaluate(self, x, u, jacobians):
         nx = self.n_x
@@ -157,6 +174,9 @@ class AugmentedGliderModel(Model):
         xm[:, 4] += x[:, 8]
         if self.trim_bias:
             xm[:, 5] += x[:, 9]
+        if self.zcm_bias:
+            tan = np.tan(x[:, 2])
+            xm[:, 5] += x[:, 10] * tan
         f6, A6, B6 = self.base.evaluate(xm, u, jacobians=jacobians)
         n = x.shape[0]
         V, a, th, w = x[:, 0], x[:, 1], x[:, 2], x[:, 7]
@@ -171,6 +191,9 @@ class AugmentedGliderModel(Model):
         A[:, :6, 8] = A6[:, :, 4]
         if self.trim_bias:
             A[:, :6, 9] = A6[:, :, 5]
+        if self.zcm_bias:
+            A[:, :6, 10] = A6[:, :, 5] * tan[:, None]
+            A[:, :6, 2] += A6[:, :, 5] * (x[:, 10] * (1.0 + tan * tan))[:, None]
         dz_dV, dz_dgamma = position_rate_partials(V, gam)[1]
         A[:, 6, 0] = dz_dV
         A[:, 6, 1] = -dz_dgamma               # gamma = theta - alpha
@@ -205,13 +228,20 @@ class GliderEKF(DiscreteEKF):
     """
 
     def __init__(self, model: RigidBodyModel, x0, P0, config: EKFConfig = EKFConfig(), t0: float = 0.0):
-        aug = AugmentedGliderModel(model, trim_bias=config.trim_bias)
+        aug = AugmentedGliderModel(model, trim_bias=config.trim_bias, zcm_bias=config.zcm_bias)
         names = aug.state_names
+        if config.has_zcm and np.asarray(x0, float).shape[:1] == (len(TRIM_STATES),):
+            # an initial estimate without b_Z (a loop that knows only TRIM_STATES): b_Z = 0 +- zcm_sd
+            x0 = np.append(np.asarray(x0, float), 0.0)
+            P0 = np.asarray(P0, float)
+            P0 = np.append(P0, config.zcm_sd ** 2) if P0.ndim == 1 else \
+                np.block([[P0, np.zeros((P0.shape[0], 1))], [np.zeros((1, P0.shape[0])), np.array([[config.zcm_sd ** 2]])]])
         for what, arr in (("x0", x0), ("P0", P0)):
             a = np.asarray(arr, dtype=float)
             if a.ndim < 1 or a.shape[0] != len(names):
                 raise ValueError(f"{what} must have {len(names)} states {names} "
-                                 f"(EKFConfig.trim_bias={config.trim_bias}), got shape {a.shape}")
+                                 f"(EKFConfig.trim_bias={config.trim_bias}, zcm_bias={config.zcm_bias}), "
+                                 f"got shape {a.shape}")
         super().__init__(aug, x0, P0, config.process_intensity(), max_substep=config.max_substep, t0=t0)
         self.aug = aug
         self.base_model = model
@@ -285,12 +315,18 @@ class GliderEKF(DiscreteEKF):
         x[4] += self.x[8]
         if self.config.trim_bias:
             x[5] += self.x[9]
+        if self.config.has_zcm:
+            x[5] += self.x[10] * math.tan(self.x[2])      # the Zcm offset as the Xcm it acts like
         return x
 
     @property
     def biases(self) -> dict:
-        """What the filter learnt the plan got wrong: ``b_W`` [N] and ``b_X`` [m] (0 without it)."""
-        return {"b_W": float(self.x[8]), "b_X": float(self.x[9]) if self.config.trim_bias else 0.0}
+        """What the filter learnt the plan got wrong: ``b_W`` [N], ``b_X`` [m] (0 without it) and,
+        with ``zcm_bias``, ``b_Z`` [m]."""
+        out = {"b_W": float(self.x[8]), "b_X": float(self.x[9]) if self.config.trim_bias else 0.0}
+        if self.config.has_zcm:
+            out["b_Z"] = float(self.x[10])
+        return out
 
     @property
     def vertical_water_velocity(self) -> float:

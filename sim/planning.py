@@ -28,9 +28,10 @@ import math
 import numpy as np
 
 #: The tube between the MPC's stall bound and the plan's [rad]: the room the feedback needs about
-#: the plan. 0.5 deg, about three of the EKF's steady-glide alpha standard deviations (0.15 deg
-#: on slocum-deep-uncertain, its P at the end of the dive) - a tube MPC's tightening by the
-#: estimation error the feedback answers (Mayne, Seron and Rakovic 2005).
+#: the plan (a tube MPC's tightening of the nominal plan, Mayne, Seron and Rakovic 2005). 0.5 deg,
+#: assumed: about the EKF's own alpha standard deviation through the deep pull-up (0.4-0.6 deg on
+#: slocum-deep-uncertain) and ten times what the report's optimum, planned on the 7 deg bound,
+#: overshot it by when flown (0.04 deg between the 4 s nodes).
 ALPHA_TUBE = math.radians(0.5)
 
 

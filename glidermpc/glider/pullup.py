@@ -406,7 +406,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         * ``auto``: up to :data:`LONG_TF` the physically shaped start alone (point mass:
           dive-then-climb; rigid body: the straight line with the pump held, the mapped 3-state
           optimum with it free), then continuation in tf, then the straight line, each tried
-          only when the one before fails. Beyond :data:`LONG_TF` continuation comes first.
+          only when the one before has not converged within :data:`TRIAL_ITERATIONS` (a start
+          already feasible then, to :data:`FEASIBLE_DEFECT`, is finished first); when none has,
+          they go on in the same order until one converges. Beyond :data:`LONG_TF`
+          continuation comes first.
         * ``continuation``: solve at :data:`ANCHOR_TF` and walk tf to the problem's
           (:mod:`glidermpc.glider.continuation`).
         * ``multistart``: every start of the table (8 structurally different ones), keeping

@@ -176,6 +176,14 @@ def _one_line(exc) -> str:
     return text or type(exc).__name__
 
 
+def _one_shot(args) -> bool:
+    """Whether the command is one short solve (then numba's start-up would not pay back): a
+    one-shot command, unless it asks for the compiled method or for every start (--multistart:
+    some ten solves)."""
+    many = getattr(args, "multistart", False) or getattr(args, "strategy", None) == "multistart"
+    return args.command in ONE_SHOT_COMMANDS and getattr(args, "solver", None) != "ipm" and not many
+
+
 def _run(args) -> int:
     """The command's run, silenced by ``--quiet``."""
     if getattr(args, "quiet", False):
@@ -213,7 +221,7 @@ def main(argv=None) -> int:
             return 0
         name = f"glidermpc {args.command}"
         check_outputs(parser, args)
-        if args.command not in ONE_SHOT_COMMANDS or getattr(args, "solver", None) == "ipm":
+        if not _one_shot(args):
             return _run(args)
         from glidermpc.ocp.kernels import use_compiled
 

@@ -279,6 +279,12 @@ def _json_safe(obj):
     return obj
 
 
+def _flyout_label(sched) -> str:
+    """``fly-out (<integrator>, rtol <tol>)`` as the result's fly-out records it."""
+    method = sched.flyout.get("method", "adaptive").split(" (")[0]
+    return f"fly-out ({method}, rtol {sched.flyout.get('rtol', 1e-10):g})"
+
+
 def _summary_point_mass(sched, bounded):
     from glidermpc.glider.units import pump_rate_ccps_from_U
 
@@ -290,7 +296,7 @@ def _summary_point_mass(sched, bounded):
           f"{peak_pump:.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded)
     if err:
-        print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
+        print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")
 
 
@@ -308,7 +314,7 @@ def _summary_rigid(sched, ok=True):
           f"V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded=bool(sched.problem.u_hi[1] < math.inf) or not ok)
     if err:
-        print(f"fly-out (solve_ivp rtol 1e-10) error at tf: V {err['V']:+.2e} m/s, "
+        print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"alpha {math.degrees(err['alpha']):+.2e} deg, theta {math.degrees(err['theta']):+.2e} deg, "
               f"q {math.degrees(err['q']):+.2e} deg/s, W {err['W']:+.2e} N, Xcm {err['Xcm'] * 1e3:+.2e} mm")
 

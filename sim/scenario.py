@@ -334,26 +334,13 @@ def load_scenario(name_or_path, vehicle=None) -> Scenario:
     return scenario_from_dict(data, default_name=p.stem)
 
 
-def _q_trim(scenario: Scenario) -> float:
-    """Random walk of the EKF's trim offset b_X [m^2/s], sized from the [uncertainty] table.
-
-    A Zcm error acts on the pitch balance like a trim offset ``-dZcm tan(theta)``, whose sign
-    flips from dive to climb: the walk lets b_X move by that ``2 dZcm tan|theta|`` within the
-    planned pull-up. Without a Zcm range, 1e-10 m^2/s (0.08 mm over a minute).
-    """
-    lo, hi = scenario.uncertainty.ranges.get("zcm_offset", (0.0, 0.0))
-    half = 0.5 * (hi - lo) + 0.5 * abs(hi + lo)
-    theta = abs(scenario.glide("dive").theta)
-    span = min(scenario.success.settle, scenario.run.duration)
-    return max(1e-10, (2.0 * half * math.tan(theta)) ** 2 / max(span, 1.0))
-
-
 def estimator_config(scenario: Scenario, **overrides):
     """An :class:`glidermpc.glider.estimation.EKFConfig` matched to a scenario's sensors and vehicle.
 
     Measurement noise is the sensor noise with the quantisation's variance (step^2 / 12) added.
     Process noise on V, alpha, w and b_W is sized from the scenario's turbulence, internal waves
-    and pycnocline (a rough match of the filter's random walks to the ocean's variability).
+    and pycnocline (a rough match of the filter's random walks to the ocean's variability). A
+    scenario whose [uncertainty] table draws a Zcm offset gets the filter's Zcm-offset state.
 
     Parameters
     ----------
@@ -389,8 +376,15 @@ def estimator_config(scenario: Scenario, **overrides):
     kw = dict(q_V=q_V, q_alpha=q_alpha, q_w=q_w, q_bW=q_bW, noise_depth=eff(s.depth), noise_pitch=eff(s.pitch), noise_bladder=eff(s.bladder_volume),
               noise_battery=eff(s.battery_position), noise_speed=eff(s.speed),
               rho_ref=scenario.pump.rho_ref, battery_mass=scenario.battery.mass,
-              xcm_trim=scenario.run.xcm_trim, trim_bias=True, max_substep=0.5, q_bX=_q_trim(scenario))
-    # trim_bias: the offset-free MPC needs the pitch-trim offset; max_substep 0.5 s: the
+              xcm_trim=scenario.run.xcm_trim, trim_bias=True, max_substep=0.5, q_bX=1e-10)
+    # trim_bias: the offset-free MPC needs the pitch-trim offset (q_bX: a drift of 0.08 mm over a
+    # minute, a battery's slow creep); max_substep 0.5 s: the
     # fastest mode (about -2 1/s) needs no finer RK4 step over a 4 s cycle (docs/sources.md#numerics)
+    lo, hi = scenario.uncertainty.ranges.get("zcm_offset", (0.0, 0.0))
+    if hi > lo:
+        # a Zcm error acts on the pitch balance as a trim offset whose sign flips from dive to
+        # climb: the filter estimates it as a state of its own (prior: the range's standard
+        # deviation, uniform), so that b_X's walk need not cover the flip
+        kw.update(zcm_bias=True, zcm_sd=(hi - lo) / math.sqrt(12.0))
     kw.update(overrides)
     return EKFConfig(**kw)

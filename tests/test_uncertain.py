@@ -142,3 +142,20 @@ def test_the_filter_can_carry_a_zcm_offset_as_the_trim_it_acts_like():
     cfg = EKFConfig(trim_bias=True, zcm_bias=True, zcm_sd=1.4e-3)
     ekf = GliderEKF(sc.model, np.zeros(10) + [0.48, 0.02, -0.45, 0, 2.6, 0.003, 600, 0, 0, 0], np.ones(10) * 1e-4, cfg)
     assert ekf.x.size == 11 and ekf.P[10, 10] == pytest.approx(1.4e-3 ** 2) and "b_Z" in ekf.biases
+
+
+def test_a_scenario_that_draws_a_zcm_offset_gives_its_filter_the_zcm_state():
+    """The uncertain scenarios draw Zcm within +-1 mm: their filter estimates b_Z with the
+    uniform range's standard deviation as its prior; a scenario without that draw keeps the
+    10-state filter."""
+    import math
+
+    from sim.scenario import estimator_config
+
+    for name in ("slocum-shallow-uncertain", "slocum-deep-uncertain"):
+        sc = load_scenario(name)
+        lo, hi = sc.uncertainty.ranges["zcm_offset"]
+        cfg = estimator_config(sc)
+        assert cfg.has_zcm and cfg.zcm_sd == pytest.approx((hi - lo) / math.sqrt(12.0))
+        assert cfg.zcm_sd == pytest.approx(2e-3 / math.sqrt(12.0))
+    assert not estimator_config(load_scenario("slocum-shallow")).has_zcm

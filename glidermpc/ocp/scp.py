@@ -351,7 +351,9 @@ class SCPSolver:
         if cached is not None and cached[0] is self.z:
             c, jac = cached[1], cached[2]
         else:
-            c, jac = disc.constraints(X, U, jacobian=True)
+            # a diverging iterate overflows here; its non-finite QP data is then refused and counted
+            with np.errstate(over="ignore", invalid="ignore"):
+                c, jac = disc.constraints(X, U, jacobian=True)
         self._linearization = None
         t1 = time.perf_counter()
         curvature = None
@@ -448,6 +450,13 @@ class SCPSolver:
     def _check_convergence(self, step_norm, predicted, tiny, accepted, sol):
         s = self.settings
         stationary = step_norm <= s.tol_step or predicted <= tiny
+        if not accepted and predicted <= tiny and self.defect_norm <= s.tol_defect:
+            # the model predicts no decrease from the current point: it is stationary whatever
+            # the trial's merit did (a rise by round-off of the penalised defects rejects it)
+            self._finish(Status.CONVERGED,
+                         f"converged in {self.counters.iterations} iterations "
+                         f"(predicted reduction {max(predicted, 0.0):.1e}, defect {self.defect_norm:.1e})")
+            return
         if stationary and accepted:
             if self.defect_norm <= s.tol_defect:
                 self._finish(Status.CONVERGED,

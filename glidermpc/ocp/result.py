@@ -188,8 +188,9 @@ class Result:
         Work counters.
     violation : dict or None
         For an infeasible problem, the least violation found.
-    attempts : list of dict
-        Every start tried: its name, status, cost and iterations.
+    attempts : list
+        Every start tried, as mappings with its name, status, cost and iterations (for a
+        pull-up, :class:`~glidermpc.glider.pullup.Attempt` records, with their branch).
     """
 
     problem: object

@@ -95,7 +95,15 @@ def plan_alpha_margin(scenario, v_min: float) -> float:
     The tube is needed without uncertainty too: the plan's bound holds at its nodes, the MPC's
     at its 4 s nodes, and the flight between them and the estimate's noise go a little further
     (the report's optimum rides the 7 deg margin: flown closed loop it reached 7.00-7.04 deg and
-    spent 0.8-2.7 s "beyond" it on 10 of 10 open-loop and 4 of 10 MPC seeds)."""
+    spent 0.8-2.7 s "beyond" it on 10 of 10 open-loop and 4 of 10 MPC seeds).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies the stall margin, the uncertainty ranges and the turbulence.
+    v_min : float
+        The plan's slowest speed [m/s].
+    """
     return max(0.1 * scenario.success.alpha_margin, robust_alpha_margin(scenario, v_min) - ALPHA_TUBE)
 
 

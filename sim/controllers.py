@@ -253,6 +253,7 @@ class ShiftedModel:
 
 
 def _shifted_model(base):
+    from glidermpc.glider.models import RigidBodyModel
     from glidermpc.glider.models.base import GliderModel
 
     class _Shifted(GliderModel, ShiftedModel):
@@ -266,11 +267,34 @@ def _shifted_model(base):
             self.params = base.params
             self.x_scale = base.x_scale
             self.u_scale = base.u_scale
-            self.shift = np.zeros(base.n_x)
+            kernels = base.kernels() if isinstance(base, RigidBodyModel) else None
+            if kernels is not None:
+                from glidermpc.glider.models import _compiled
+
+                # the compiled kernels read the shift and b_Z after the rigid body's constants:
+                # the controller's in-place updates of shift reach them through this view
+                self._parameters = np.concatenate([kernels[2], np.zeros(base.n_x + 1)])
+                self.shift = self._parameters[_compiled.SHIFT_OFFSET:_compiled.SHIFT_OFFSET + base.n_x]
+                self._kernels = (*_compiled.shifted_kernels(), self._parameters)
+            else:
+                self._parameters = np.zeros(base.n_x + 1)
+                self.shift = self._parameters[:base.n_x]
+                self._kernels = None
             self.zcm_offset = 0.0          # b_Z [m]: flown as the centre of mass Xcm + b_Z tan(theta)
             for name in ("default_tracking_weights", "default_terminal_tol"):
                 if hasattr(base, name):
                     setattr(self, name, getattr(base, name))
+
+        @property
+        def zcm_offset(self):
+            return float(self._parameters[-1])
+
+        @zcm_offset.setter
+        def zcm_offset(self, value):
+            self._parameters[-1] = value
+
+        def kernels(self):
+            return self._kernels
 
         def in_domain(self, x):
             return base.in_domain(np.asarray(x, float) + self.shift)

@@ -145,3 +145,47 @@ def test_one_point_evaluate_takes_the_compiled_path_and_agrees_with_numpy(model_
     for a, b in zip(compiled, numpy_path):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
     assert model._point_kernels(), "the compiled one-point path was not taken"
+
+
+def _agree_one_point(model, x, u):
+    """The model's compiled kernels against its numpy ``_evaluate``, point by point."""
+    rhs, jac, p = model.kernels()
+    f_np, A_np, B_np = model._evaluate(x, u, True)
+    for k in range(x.shape[0]):
+        f, A, B = np.empty(model.n_x), np.empty((model.n_x, model.n_x)), np.empty((model.n_x, model.n_u))
+        rhs.dispatcher(x[k], u[k], p, f)
+        np.testing.assert_allclose(f, f_np[k], rtol=1e-13, atol=1e-14 * np.abs(f_np[k]).max())
+        jac.dispatcher(x[k], u[k], p, f, A, B)
+        np.testing.assert_allclose(f, f_np[k], rtol=1e-13, atol=1e-14 * np.abs(f_np[k]).max())
+        np.testing.assert_allclose(A, A_np[k], rtol=1e-12, atol=1e-13 * np.abs(A_np[k]).max())
+        np.testing.assert_allclose(B, B_np[k], rtol=1e-13, atol=1e-14 * np.abs(B_np[k]).max())
+
+
+@pytest.mark.parametrize("trim, zcm", [(False, False), (True, False), (True, True)])
+def test_the_filters_augmented_model_compiles_to_its_numpy_equations(trim, zcm):
+    """The EKF's rigid body with w, depth and biases (9, 10 or 11 states)."""
+    from glidermpc.glider.estimation import AugmentedGliderModel
+
+    model = AugmentedGliderModel(RigidBodyModel(), trim_bias=trim, zcm_bias=zcm)
+    x6, u = _points(RigidBodyModel(), 20, 7)
+    rng = np.random.default_rng(8)
+    extra = [rng.uniform(0, 600, 20), rng.uniform(-0.05, 0.05, 20), rng.uniform(-0.3, 0.3, 20)]
+    extra += [rng.uniform(-2e-3, 2e-3, 20) for _ in range(model.n_x - 9)]
+    _agree_one_point(model, np.column_stack([x6, *extra]), u)
+
+
+def test_the_offset_free_mpcs_shifted_model_compiles_with_its_shift_and_zcm_offset():
+    """The controller writes the shift and b_Z in place; the compiled kernels see them."""
+    from sim.controllers import _shifted_model
+
+    model = _shifted_model(RigidBodyModel())
+    assert model.kernels() is not None
+    x, u = _points(RigidBodyModel(), 20, 9)
+    model.shift[:] = [0.01, 0.002, -0.01, 0.001, 0.3, 1e-3]
+    model.zcm_offset = 8e-4
+    assert model.kernels()[2][-1] == 8e-4
+    _agree_one_point(model, x, u)
+    model.shift[:] = 0.0
+    model.zcm_offset = 0.0
+    f_plain = RigidBodyModel().evaluate(x, u, False)[0]
+    np.testing.assert_allclose(model.evaluate(x, u, False)[0], f_plain, rtol=1e-14, atol=1e-15)

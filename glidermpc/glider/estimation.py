@@ -168,6 +168,15 @@ class AugmentedGliderModel(Model):
             self.state_names = ZCM_STATES if self.zcm_bias else TRIM_STATES
             self.state_units = AugmentedGliderModel.state_units + ("m",) * extra
 
+    def kernels(self):
+        """The compiled kernels of these equations (the rigid body's, augmented), or None."""
+        base = self.base.kernels()
+        if base is None:
+            return None
+        from glidermpc.glider.models import _compiled
+
+        return (*_compiled.augmented_kernels(), base[2])
+
     def _evaluate(self, x, u, jacobians):
         nx = self.n_x
         xm = x[:, :6].copy()

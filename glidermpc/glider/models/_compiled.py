@@ -14,7 +14,12 @@ import numpy as np
 
 from glidermpc.ocp.kernels import JAC_SIGNATURE, RHS_SIGNATURE, jit
 
-__all__ = ["point_mass_params", "rigid_body_params", "point_mass_kernels", "rigid_body_kernels"]
+__all__ = ["point_mass_params", "rigid_body_params", "point_mass_kernels", "rigid_body_kernels",
+           "augmented_kernels", "shifted_kernels", "SHIFT_OFFSET"]
+
+#: Where a shifted rigid body's parameters hold its state shift (6 entries) and then its Zcm
+#: offset b_Z, after the rigid body's own constants.
+SHIFT_OFFSET = 13
 
 
 def point_mass_params(p) -> np.ndarray:
@@ -166,6 +171,118 @@ def _compiled(name, func, signature):
     if name not in _CACHE:
         _CACHE[name] = jit(func, signature)
     return _CACHE[name]
+
+
+# the rigid body's one-point functions compiled plainly, for the kernels below to call (set by
+# _callable_rigid_body before those are compiled: numba resolves them as globals)
+_rb_f = None
+_rb_jac = None
+
+
+def _augmented_f(x, u, p, f):
+    """The EKF's augmented rigid body (estimation.AugmentedGliderModel): the rigid body at W +
+    b_W and Xcm + b_X + b_Z tan(theta), depth, and constant w and biases; n_x 9, 10 or 11."""
+    nx = x.size
+    xm = np.empty(6)
+    for i in range(6):
+        xm[i] = x[i]
+    xm[4] += x[8]
+    if nx > 9:
+        xm[5] += x[9]
+    if nx > 10:
+        xm[5] += x[10] * math.tan(x[2])
+    f6 = np.empty(6)
+    _rb_f(xm, u, p, f6)
+    for i in range(6):
+        f[i] = f6[i]
+    f[6] = -x[0] * math.sin(x[2] - x[1]) - x[7]
+    for i in range(7, nx):
+        f[i] = 0.0
+
+
+def _augmented_jac(x, u, p, f, A, B):
+    nx = x.size
+    xm = np.empty(6)
+    for i in range(6):
+        xm[i] = x[i]
+    xm[4] += x[8]
+    tan = math.tan(x[2])
+    if nx > 9:
+        xm[5] += x[9]
+    if nx > 10:
+        xm[5] += x[10] * tan
+    f6 = np.empty(6)
+    A6 = np.empty((6, 6))
+    B6 = np.empty((6, 2))
+    _rb_jac(xm, u, p, f6, A6, B6)
+    A[:, :] = 0.0
+    B[:, :] = 0.0
+    for i in range(6):
+        f[i] = f6[i]
+        for j in range(6):
+            A[i, j] = A6[i, j]
+        A[i, 8] = A6[i, 4]
+        if nx > 9:
+            A[i, 9] = A6[i, 5]
+        if nx > 10:
+            A[i, 10] = A6[i, 5] * tan
+            A[i, 2] += A6[i, 5] * x[10] * (1.0 + tan * tan)
+        for j in range(2):
+            B[i, j] = B6[i, j]
+    gam = x[2] - x[1]
+    s, c = math.sin(gam), math.cos(gam)
+    f[6] = -x[0] * s - x[7]
+    for i in range(7, nx):
+        f[i] = 0.0
+    A[6, 0] = -s
+    A[6, 1] = x[0] * c
+    A[6, 2] = -x[0] * c
+    A[6, 7] = -1.0
+
+
+def _shifted_f(x, u, p, f):
+    """The rigid body at x + shift, its Zcm offset b_Z flown as Xcm + b_Z tan(theta); shift and
+    b_Z follow the constants in p (see SHIFT_OFFSET)."""
+    xe = np.empty(6)
+    for i in range(6):
+        xe[i] = x[i] + p[13 + i]
+    xe[5] += p[19] * math.tan(xe[2])
+    _rb_f(xe, u, p, f)
+
+
+def _shifted_jac(x, u, p, f, A, B):
+    xe = np.empty(6)
+    for i in range(6):
+        xe[i] = x[i] + p[13 + i]
+    tan = math.tan(xe[2])
+    xe[5] += p[19] * tan
+    _rb_jac(xe, u, p, f, A, B)
+    for i in range(6):
+        A[i, 2] += A[i, 5] * p[19] * (1.0 + tan * tan)
+
+
+def _callable_rigid_body():
+    global _rb_f, _rb_jac
+    if _rb_f is None:
+        import numba
+
+        _rb_f = numba.njit(cache=True)(_rigid_body_f)
+        _rb_jac = numba.njit(cache=True)(_rigid_body_jac)
+
+
+def augmented_kernels():
+    """``(rhs, jac)`` of the EKF's augmented rigid body, compiled; parameters as the rigid body's."""
+    _callable_rigid_body()
+    return (_compiled("aug_f", _augmented_f, RHS_SIGNATURE),
+            _compiled("aug_jac", _augmented_jac, JAC_SIGNATURE))
+
+
+def shifted_kernels():
+    """``(rhs, jac)`` of the rigid body shifted in state and Zcm, compiled; parameters: the rigid
+    body's, then the 6 shifts and b_Z."""
+    _callable_rigid_body()
+    return (_compiled("sh_f", _shifted_f, RHS_SIGNATURE),
+            _compiled("sh_jac", _shifted_jac, JAC_SIGNATURE))
 
 
 def point_mass_kernels():

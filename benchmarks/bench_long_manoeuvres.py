@@ -1,0 +1,37 @@
+"""The default strategy over tf: cost, time and the starts it took (issue #15).
+
+    python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300]
+
+The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
+solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
+is 30.77 s). Prints the status, cost, wall time, the strategy and each start's iterations, and
+the fly-out's largest terminal error.
+"""
+import argparse
+import os
+import time
+
+from glidermpc import report_problem, solve_pullup
+from glidermpc.glider.units import U_from_pump_rate_ccps
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pump-max-ccps", type=float, default=None, help="bound on |pump rate| [cc/s]")
+    ap.add_argument("--tf", type=float, nargs="+", default=[30, 60, 90, 120, 200, 300], help="final times [s]")
+    args = ap.parse_args()
+    pump = None if args.pump_max_ccps is None else U_from_pump_rate_ccps(args.pump_max_ccps)
+    solve_pullup(report_problem())
+    for tf in args.tf:
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        r = solve_pullup(report_problem(tf=tf, pump_max=pump))
+        elapsed = time.perf_counter() - t0
+        err = max(abs(v) for v in r.flyout["target_error"].values())
+        starts = ", ".join(f"{a.start} {a.status} {a.iterations} it" for a in r.attempts)
+        print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.7f}  {elapsed:5.2f} s  load {load:.2f}  "
+              f"strategy {r.strategy} ({starts})  fly-out max error {err:.1e}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

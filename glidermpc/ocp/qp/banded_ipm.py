@@ -17,6 +17,8 @@ is compiled (numba), so no Python runs per iteration.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["BandedKKT", "IPM_TOLERANCE", "IPM_MAX_ITERATIONS", "MAX_BANDWIDTH"]
@@ -51,30 +53,41 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
     nk = n + m
     L = np.zeros((nb, w + 1))
     h_single = np.ones(n)
-    has_lo = np.isfinite(lo) & ~fixed
-    has_hi = np.isfinite(hi) & ~fixed
+    # plain loops, not array expressions: each of those costs numba seconds of compilation
+    has_lo = np.empty(n, np.bool_)
+    has_hi = np.empty(n, np.bool_)
+    z_lo = np.zeros(n)
+    z_hi = np.zeros(n)
+    s_lo = np.ones(n)
+    s_hi = np.ones(n)
     n_bounds = 0
     for i in range(n):
+        has_lo[i] = math.isfinite(lo[i]) and not fixed[i]
+        has_hi[i] = math.isfinite(hi[i]) and not fixed[i]
         if fixed[i]:
             d[i] = lo[i]
-        else:
-            if has_lo[i] and has_hi[i]:
-                gap = hi[i] - lo[i]
-                margin = min(1.0, 0.25 * gap)
-                d[i] = min(max(d[i], lo[i] + margin), hi[i] - margin)
-            elif has_lo[i]:
-                d[i] = max(d[i], lo[i] + 1.0)
-            elif has_hi[i]:
-                d[i] = min(d[i], hi[i] - 1.0)
-        n_bounds += has_lo[i] + has_hi[i]
-    z_lo = np.where(has_lo, z0, 0.0)
-    z_hi = np.where(has_hi, z0, 0.0)
-    s_lo = np.where(has_lo, d - lo, 1.0)
-    s_hi = np.where(has_hi, hi - d, 1.0)
+        elif has_lo[i] and has_hi[i]:
+            margin = min(1.0, 0.25 * (hi[i] - lo[i]))
+            d[i] = min(max(d[i], lo[i] + margin), hi[i] - margin)
+        elif has_lo[i]:
+            d[i] = max(d[i], lo[i] + 1.0)
+        elif has_hi[i]:
+            d[i] = min(d[i], hi[i] - 1.0)
+        if has_lo[i]:
+            n_bounds += 1
+            z_lo[i] = z0
+            s_lo[i] = d[i] - lo[i]
+        if has_hi[i]:
+            n_bounds += 1
+            z_hi[i] = z0
+            s_hi[i] = hi[i] - d[i]
+    scale_q = 1.0
+    for i in range(n):
+        scale_q = max(scale_q, 1.0 + abs(q[i]))
+    scale_b = 1.0
     for k in range(m):
         lam[k] = 0.0
-    scale_q = 1.0 + np.max(np.abs(q))
-    scale_b = 1.0 + (np.max(np.abs(b)) if m else 0.0)
+        scale_b = max(scale_b, 1.0 + abs(b[k]))
     rd = np.empty(n)
     rp = np.empty(m)
     sigma_diag = np.empty(n)
@@ -88,7 +101,7 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
     c_hi = np.empty(n)
     status = 1
     it = 0
-    history = np.full(max_iter + 1, np.inf)
+    history = np.empty(max_iter + 1)
     for it in range(max_iter):
         # residuals
         for i in range(n):
@@ -162,7 +175,10 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
                 s_hi[i] = max(s_hi[i] - alpha * dd_a[i], 1e-300)
         for k in range(m):
             lam[k] += alpha * sol[n + k]
-        if not np.isfinite(alpha) or not np.all(np.isfinite(d)):
+        finite = math.isfinite(alpha)
+        for i in range(n):
+            finite = finite and math.isfinite(d[i])
+        if not finite:
             status = 2
             break
     for i in range(n):
@@ -231,7 +247,9 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
     diagonal (kept in ``h_single``), so it never widens the band.
     """
     nb = L.shape[0]
-    L[:, :] = 0.0
+    for i in range(nb):
+        for j in range(w + 1):
+            L[i, j] = 0.0
     for i in range(n):
         if single[i] >= 0:
             h_single[i] = 1e300 if fixed[i] else sigma_diag[i] + reg    # a fixed one does not move
@@ -273,7 +291,7 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
             ljk = L[j, j - k]
             scaled[j - k] = ljk * L[k, 0]
             dj -= ljk * scaled[j - k]
-        if not (dj * sign[j] > 0.0) or not np.isfinite(dj):
+        if not (dj * sign[j] > 0.0) or not math.isfinite(dj):
             return False
         L[j, 0] = dj
         for i in range(j + 1, min(nb, j + w + 1)):

@@ -4,9 +4,12 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from glidermpc.ocp.memo import StructureCache
+
 __all__ = ["QuadraticCost"]
 
-_MATRICES = {}
+#: The same weights on the same grid (a repeated solve, a multistart) build the matrices once.
+_MATRICES = StructureCache()
 
 
 class QuadraticCost:
@@ -30,18 +33,14 @@ class QuadraticCost:
         self.R_free = np.where(free, prob.R, 0.0)
         self.R_fixed = np.where(free, 0.0, prob.R)
         mass = sp.csc_matrix(disc.control_mass)
-        key = (mass.shape, mass.indptr.tobytes(), mass.indices.tobytes(), mass.data.tobytes(), self.R_free.tobytes(),
-               self.R_fixed.tobytes(), np.asarray(disc.state_weights, float).tobytes(),
-               np.asarray(prob.Q, float).tobytes())
-        if key not in _MATRICES:
-            # the same weights on the same grid (a repeated solve, a multistart) build them once
+
+        def build():
             Pu = sp.kron(mass, sp.diags(self.R_free))
-            Pu_fixed = sp.kron(mass, sp.diags(self.R_fixed)).tocsc()
             Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
-            if len(_MATRICES) >= 16:
-                _MATRICES.pop(next(iter(_MATRICES)))
-            _MATRICES[key] = (sp.block_diag([Px, Pu], format="csc"), Pu_fixed)
-        P, Pu_fixed = _MATRICES[key]
+            return sp.block_diag([Px, Pu], format="csc"), sp.kron(mass, sp.diags(self.R_fixed)).tocsc()
+
+        P, Pu_fixed = _MATRICES.get(build, np.array(mass.shape), mass.indptr, mass.indices, mass.data, self.R_free,
+                                    self.R_fixed, np.asarray(disc.state_weights, float), np.asarray(prob.Q, float))
         self.P, self._Pu_fixed = P.copy(), Pu_fixed.copy()
         self.set_reference(prob.x_track, prob.u_track)
         self.n_x_vars = disc.n_nodes * disc.n_x

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from glidermpc.ocp.memo import StructureCache
+
 __all__ = ["QPData", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT", "GAUSS_NEWTON_WEIGHT_MAX"]
 
 #: Weight of the controls in the trust-region metric, relative to the states'.
@@ -126,22 +128,9 @@ class QPData:
     n_virtual: int = 0
 
 
-#: Patterns kept for QPs of the same structure (solving the same problem family again, or a
+#: Patterns of the QPs built so far, by structure (solving the same problem family again, or a
 #: continuation's next tf, skips building them: a third of a warm solve otherwise).
-_PATTERN_CACHE_SIZE = 16
-_PATTERNS = {}
-
-
-def _pattern_key(*parts):
-    """A key that identifies a QP's sparsity structure: sizes, flags and index arrays."""
-    import hashlib
-
-    h = hashlib.blake2b(digest_size=16)
-    for part in parts:
-        a = np.ascontiguousarray(part)
-        h.update(str((a.dtype, a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+_PATTERNS = StructureCache()
 
 
 class _QPPattern:
@@ -244,15 +233,9 @@ class TrustRegionQP:
         cost_vals = cost_vals / self.cost_scale
         self.z_lo, self.z_hi, self.z_fixed = self._variable_bounds(prob, disc)
         free = ~self.z_fixed
-        key = _pattern_key(nz, nc, second_order, free, cost_rows, cost_cols, disc.hess_rows, disc.hess_cols,
-                           disc.jac_rows, disc.jac_cols)
-        pattern = _PATTERNS.get(key)
-        if pattern is None:
-            pattern = _QPPattern(disc, nz, nc, self.n_var, free, cost_rows, cost_cols, second_order)
-            if len(_PATTERNS) >= _PATTERN_CACHE_SIZE:
-                _PATTERNS.pop(next(iter(_PATTERNS)))
-            _PATTERNS[key] = pattern
-        self._pattern = pattern
+        pattern = _PATTERNS.get(lambda: _QPPattern(disc, nz, nc, self.n_var, free, cost_rows, cost_cols, second_order),
+                                nz, nc, second_order, free, cost_rows, cost_cols, disc.hess_rows, disc.hess_cols,
+                                disc.jac_rows, disc.jac_cols)
         hr, hc = disc.hess_rows, disc.hess_cols
         self._hess_keep = pattern.hess_keep
         self._pair_a, self._pair_b = pattern.pair_a, pattern.pair_b

@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from glidermpc.ocp.memo import StructureCache
+
 __all__ = ["BandedKKT", "IPM_TOLERANCE", "IPM_MAX_ITERATIONS", "MAX_BANDWIDTH"]
 
 #: Relative tolerance on the stationarity and equality residuals and on the complementarity
@@ -40,7 +42,8 @@ STALL_WINDOW = 6
 STALL_RATIO = 0.9
 
 _COMPILED = {}
-_ORDERINGS = {}
+#: Band orderings by pattern, built once in the process.
+_ORDERINGS = StructureCache()
 
 
 def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, b, lo, hi, fixed,
@@ -230,7 +233,7 @@ def _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd, dz_lo, dz_hi):
     return alpha
 
 
-def _put(L, w, i, j, v):
+def _put(L, i, j, v):
     """Add v at KKT position (i, j) of the lower band (either order)."""
     if i < j:
         i, j = j, i
@@ -260,12 +263,12 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
             continue
         if fixed[r] or fixed[c]:
             continue
-        _put(L, w, pos[r], pos[c], P_val[e])
+        _put(L, pos[r], pos[c], P_val[e])
     for e in range(J_val.size):
         c = J_col[e]
         if fixed[c] or single[c] >= 0:
             continue
-        _put(L, w, pos[n + J_row[e]], pos[c], J_val[e])
+        _put(L, pos[n + J_row[e]], pos[c], J_val[e])
     for i in range(n):
         if single[i] >= 0:
             e = single[i]
@@ -452,14 +455,7 @@ class BandedKKT:
     def for_pattern(cls, n, m, P_row, P_col, J_row, J_col):
         """The pattern's ordering, built once per pattern in the process (a repeated solve, a
         multistart's starts and a continuation's steps share it)."""
-        from glidermpc.ocp.qp.assemble import _pattern_key
-
-        key = _pattern_key(n, m, P_row, P_col, J_row, J_col)
-        if key not in _ORDERINGS:
-            if len(_ORDERINGS) >= 16:
-                _ORDERINGS.pop(next(iter(_ORDERINGS)))
-            _ORDERINGS[key] = cls(n, m, P_row, P_col, J_row, J_col)
-        return _ORDERINGS[key]
+        return _ORDERINGS.get(lambda: cls(n, m, P_row, P_col, J_row, J_col), n, m, P_row, P_col, J_row, J_col)
 
     def solve(self, P_val, J_val, q, b, lo, hi, tol=IPM_TOLERANCE, max_iter=IPM_MAX_ITERATIONS, feasible=False,
               z0=1.0):

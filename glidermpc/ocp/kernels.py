@@ -33,7 +33,7 @@ def use_compiled(allowed):
     """
     global _NUMBA
     previous = _NUMBA
-    _NUMBA = allowed if allowed is None else (None if allowed else False)
+    _NUMBA = False if allowed is False else None        # None: found out again on next use
     return previous
 
 
@@ -405,25 +405,12 @@ def _compiled(name):
 def rk4_compiled(kernels, x0, u0, u1, h, substeps, foh, sensitivities):
     """:func:`~glidermpc.ocp.integrate.rk4_interval` on a model's compiled kernels.
 
-    Parameters and returns as there; ``kernels`` is ``(rhs, jac, params)``.
-
     Parameters
     ----------
     kernels : tuple
         ``(rhs, jac, params)`` from :meth:`Model.kernels`.
-    x0 : ndarray
-        Start states, shape ``(N, n_x)``.
-    u0, u1 : ndarray
-        Controls at each interval's start and end, shape ``(N, n_u)``; ``u1`` is ignored
-        (may be None) without ``foh``.
-    h : ndarray
-        Interval lengths, shape ``(N,)`` [s].
-    substeps : int
-        RK4 steps per interval.
-    foh : bool
-        Interpolate the control linearly (first-order hold) within the interval.
-    sensitivities : bool
-        Also return the Jacobians of the end state.
+    x0, u0, u1, h, substeps, foh, sensitivities
+        As for :func:`~glidermpc.ocp.integrate.rk4_interval`, which also gives the returns.
     """
     rhs, jac, p = kernels
     x0 = np.ascontiguousarray(x0, dtype=float)

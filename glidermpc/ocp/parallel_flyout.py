@@ -152,12 +152,10 @@ def fly_intervals(model, t, U, foh, x0, Y, rtol=1e-10, atol=1e-12):
     for _ in range(MAX_PASSES):
         end, S, nfev, ok = _interval_maps(model, t, U, foh, starts, scale, rtol, atol)
         total += nfev
-        if not np.all(ok):
-            first = int(np.argmin(ok))
-            X = _chain(x0, end, S, starts)
-            X[first + 1:] = np.nan
-            return X, total
         X = _chain(x0, end, S, starts)
+        if not np.all(ok):
+            X[int(np.argmin(ok)) + 1:] = np.nan
+            return X, total
         moved = np.abs(X[:N] - starts) / (atol + rtol * np.abs(X[:N]))
         starts = X[:N].copy()
         if np.all(moved <= 1.0):

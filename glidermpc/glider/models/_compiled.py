@@ -173,44 +173,45 @@ def _compiled(name, func, signature):
     return _CACHE[name]
 
 
-# the rigid body's one-point functions compiled plainly, for the kernels below to call (set by
-# _callable_rigid_body before those are compiled: numba resolves them as globals)
+# the rigid body's one-point functions compiled plainly, for the kernels below to call (set, with
+# the kernels' state helpers, by _callable_rigid_body before those are compiled: numba resolves
+# them as globals)
 _rb_f = None
 _rb_jac = None
 
 
-def _augmented_f(x, u, p, f):
-    """The EKF's augmented rigid body (estimation.AugmentedGliderModel): the rigid body at W +
-    b_W and Xcm + b_X + b_Z tan(theta), depth, and constant w and biases; n_x 9, 10 or 11."""
-    nx = x.size
-    xm = np.empty(6)
+def _augmented_rigid_state(x, xm):
+    """The rigid body's state the EKF's augmented one flies (W + b_W, Xcm + b_X + b_Z tan(theta);
+    n_x 9, 10 or 11) into ``xm``; returns tan(theta)."""
+    tan = math.tan(x[2])
     for i in range(6):
         xm[i] = x[i]
     xm[4] += x[8]
-    if nx > 9:
+    if x.size > 9:
         xm[5] += x[9]
-    if nx > 10:
-        xm[5] += x[10] * math.tan(x[2])
+    if x.size > 10:
+        xm[5] += x[10] * tan
+    return tan
+
+
+def _augmented_f(x, u, p, f):
+    """The EKF's augmented rigid body (estimation.AugmentedGliderModel): the rigid body at its
+    biased state, depth, and constant w and biases."""
+    xm = np.empty(6)
+    _augmented_rigid_state(x, xm)
     f6 = np.empty(6)
     _rb_f(xm, u, p, f6)
     for i in range(6):
         f[i] = f6[i]
     f[6] = -x[0] * math.sin(x[2] - x[1]) - x[7]
-    for i in range(7, nx):
+    for i in range(7, x.size):
         f[i] = 0.0
 
 
 def _augmented_jac(x, u, p, f, A, B):
     nx = x.size
     xm = np.empty(6)
-    for i in range(6):
-        xm[i] = x[i]
-    xm[4] += x[8]
-    tan = math.tan(x[2])
-    if nx > 9:
-        xm[5] += x[9]
-    if nx > 10:
-        xm[5] += x[10] * tan
+    tan = _augmented_rigid_state(x, xm)
     f6 = np.empty(6)
     A6 = np.empty((6, 6))
     B6 = np.empty((6, 2))
@@ -240,34 +241,40 @@ def _augmented_jac(x, u, p, f, A, B):
     A[6, 7] = -1.0
 
 
-def _shifted_f(x, u, p, f):
-    """The rigid body at x + shift, its Zcm offset b_Z flown as Xcm + b_Z tan(theta); shift and
-    b_Z follow the constants in p (see SHIFT_OFFSET)."""
-    xe = np.empty(6)
+def _shifted_rigid_state(x, p, xe):
+    """The rigid body's state at x + shift, b_Z flown as Xcm + b_Z tan(theta) (shift and b_Z
+    follow the constants in p, see SHIFT_OFFSET), into ``xe``; returns tan(theta)."""
     for i in range(6):
         xe[i] = x[i] + p[13 + i]
-    xe[5] += p[19] * math.tan(xe[2])
+    tan = math.tan(xe[2])
+    xe[5] += p[19] * tan
+    return tan
+
+
+def _shifted_f(x, u, p, f):
+    """The rigid body at its shifted state."""
+    xe = np.empty(6)
+    _shifted_rigid_state(x, p, xe)
     _rb_f(xe, u, p, f)
 
 
 def _shifted_jac(x, u, p, f, A, B):
     xe = np.empty(6)
-    for i in range(6):
-        xe[i] = x[i] + p[13 + i]
-    tan = math.tan(xe[2])
-    xe[5] += p[19] * tan
+    tan = _shifted_rigid_state(x, p, xe)
     _rb_jac(xe, u, p, f, A, B)
     for i in range(6):
         A[i, 2] += A[i, 5] * p[19] * (1.0 + tan * tan)
 
 
 def _callable_rigid_body():
-    global _rb_f, _rb_jac
+    global _rb_f, _rb_jac, _augmented_rigid_state, _shifted_rigid_state
     if _rb_f is None:
         import numba
 
-        _rb_f = numba.njit(cache=True)(_rigid_body_f)
-        _rb_jac = numba.njit(cache=True)(_rigid_body_jac)
+        jit_plain = numba.njit(cache=True)
+        _rb_f, _rb_jac = jit_plain(_rigid_body_f), jit_plain(_rigid_body_jac)
+        _augmented_rigid_state = jit_plain(_augmented_rigid_state)
+        _shifted_rigid_state = jit_plain(_shifted_rigid_state)
 
 
 def augmented_kernels():

@@ -241,7 +241,16 @@ class BandedIPMBackend(OSQPBackend):
         self.ipm_iterations = 0
 
     def _structure(self, data):
-        """The band pattern of ``data``'s family, or False when it does not fit this method."""
+        """The band pattern of ``data``'s family, or False when it does not fit this method (its
+        first ``n_eq`` rows must be equalities, which the values, not the pattern, say)."""
+        nc = data.n_eq
+        if not np.array_equal(data.l[:nc], data.u[:nc]):
+            return False
+        return self._pattern_of(data)
+
+    def _pattern_of(self, data):
+        """The band pattern of rows ``[J; I]`` (the equalities, one bound row per variable), by
+        the pattern's sizes; False when the rows are otherwise or the band too wide."""
         from glidermpc.ocp.kernels import numba_available
         from glidermpc.ocp.qp.banded_ipm import BandedKKT
 
@@ -257,7 +266,7 @@ class BandedIPMBackend(OSQPBackend):
             box = rows >= nc
             identity = (np.array_equal(rows[box] - nc, cols[box]) and np.count_nonzero(box) == n
                         and np.all(A.data[box] == 1.0))
-            if identity and np.array_equal(data.l[:nc], data.u[:nc]):
+            if identity:
                 Pc = P.tocoo()
                 kkt = BandedKKT.for_pattern(n, nc, Pc.row, Pc.col, rows[~box], cols[~box])
                 if kkt.suitable:

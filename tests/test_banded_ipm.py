@@ -5,7 +5,8 @@ import scipy.sparse as sp
 
 from glidermpc.ocp.kernels import numba_available
 from glidermpc.ocp.qp.assemble import QPData
-from glidermpc.ocp.qp.backends import BandedIPMBackend, ClarabelBackend
+from glidermpc.ocp.qp.backends import ClarabelBackend
+from glidermpc.ocp.qp.ipm_backend import BandedIPMBackend
 
 needs_numba = pytest.mark.skipif(not numba_available(), reason="the banded method is compiled with numba")
 

@@ -19,7 +19,7 @@ from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES
-from glidermpc.ocp.qp.backends import BACKENDS
+from glidermpc.ocp.qp.registry import BACKENDS
 from glidermpc.ocp.result import Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
@@ -423,7 +423,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     guess : tuple of ndarray, optional
         Your own initial states and controls on the transcription's nodes.
     solver : {"ipm", "osqp", "clarabel", "cvxpy"}
-        QP backend (see :data:`~glidermpc.ocp.qp.backends.BACKENDS`; default the banded
+        QP backend (see :data:`~glidermpc.ocp.qp.registry.BACKENDS`; default the banded
         interior-point method).
     transcription : optional
         Default :class:`~glidermpc.ocp.shooting.MultipleShooting` with first-order hold.

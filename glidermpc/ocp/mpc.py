@@ -36,7 +36,8 @@ from glidermpc.checks import integer, real, vector
 from glidermpc.ocp.integrate import rk4_hold
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.problem import OptimalControlProblem
-from glidermpc.ocp.qp.backends import BACKENDS, QPSolution, make_backend
+from glidermpc.ocp.qp.backends import QPSolution
+from glidermpc.ocp.qp.registry import BACKENDS, make_backend
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 

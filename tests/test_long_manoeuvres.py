@@ -110,3 +110,16 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
         direct = solve_pullup(report_problem(tf=tf, pump_max=bound), strategy="dive-then-climb",
                               settings=SCPSettings(max_iterations=200), fly_out=False)
         assert direct.status == "converged" and direct.cost == pytest.approx(r.cost, rel=1e-6)
+
+
+@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (150.0, 1.3874617), (300.0, 1.3850676)])
+def test_bounded_pump_long_tf_costs(tf, cost):
+    # measured with a 40 cc/s pump: the cost falls slowly with tf (1.4184530 at 60 s), every
+    # continuation step converges; the curvature kept on the free variables takes the steps
+    # there in 10-50 iterations
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+
+    r = solve_pullup(report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
+    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.cost == pytest.approx(cost, rel=1e-6)
+    assert all(s["status"] == "converged" for s in r.attempts[0].steps)

@@ -192,3 +192,36 @@ def test_shortest_tf_of_slocum_shallow_lies_in_a_converged_over_failed_bracket()
     assert hi - lo <= 2.0 and r.tf == hi and r.schedule.status == "converged"
     status = {tr["tf"]: tr["status"] for tr in r.trials}
     assert status[lo] != "converged" and 10.0 < lo < hi < 40.0
+
+
+def _bounded_pump_solver(tf=60.0):
+    from glidermpc.glider.pullup import guess_for_shape
+    from glidermpc.ocp.scp import SCPSolver
+
+    prob = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0))
+    disc = MultipleShooting().discretize(prob)
+    s = SCPSolver(prob, guess_for_shape("dive-then-climb", disc), discretization=disc)
+    s.run()
+    return s
+
+
+def test_a_pump_held_on_its_rate_limit_keeps_the_curvature_of_the_other_variables(monkeypatch):
+    # with the pump on its 40 cc/s bound the Lagrangian's curvature is indefinite on the defects'
+    # null space but definite once the pump stays put; without the held bounds' curvature the QP
+    # dropped it at every iteration and the SCP converged linearly (44 iterations, now 9)
+    import glidermpc.ocp.scp as scp
+
+    s = _bounded_pump_solver()
+    assert s.status == "converged", s.message
+    assert s.qp.sigma > 0                              # the last QP had the dynamics' curvature
+    held = np.flatnonzero(s._held)
+    n_states = s.disc.n_nodes * s.disc.n_x
+    assert held.size > 0 and np.all(held >= n_states)   # only controls: the pump on its bound
+    pump = s.disc.unpack(s.z)[1][:, 1]
+    assert np.allclose(np.abs(pump[(held - n_states) // s.disc.n_u]), U_from_pump_rate_ccps(40.0), rtol=1e-9)
+    assert s.counters.iterations <= 20
+    monkeypatch.setattr(scp, "ACTIVE_BOUND_CURVATURE", 0.0)
+    first_order = _bounded_pump_solver()
+    assert first_order.status == "converged" and first_order.qp.sigma == 0.0
+    assert s.cost.value(s.z) <= first_order.cost.value(first_order.z) * (1 + 1e-9)
+    assert s.cost.value(s.z) == pytest.approx(first_order.cost.value(first_order.z), rel=1e-6)

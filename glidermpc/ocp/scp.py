@@ -21,6 +21,18 @@ __all__ = ["SCPSettings", "SCPSolver", "IterationRecord", "ITERATION_COLUMNS",
            "update_trust_region", "solve", "format_iteration_header", "format_iteration"]
 
 
+#: A variable is on a bound when it lies within this distance of it [scaled units]...
+ACTIVE_BOUND_GAP = 1e-8
+#: ... and the QP's multiplier of that bound exceeds this [normalised cost per scaled unit].
+ACTIVE_BOUND_MULTIPLIER = 1e-8
+#: Curvature added to a variable the last two accepted QPs both held on a bound, in place of
+#: the dynamics' curvature it carries there [normalised cost per scaled unit squared; the cost's
+#: largest is 1, the trust term at most 1e-2]. It keeps the variable where the bound holds it,
+#: so that the Hessian need only be definite on the other variables (1e2 is the least that
+#: does it for the pump on its rate limit at tf = 300 s).
+ACTIVE_BOUND_CURVATURE = 1e3
+
+
 @dataclass(frozen=True)
 class SCPSettings:
     """Tuning of the SCP loop. Radii and tolerances apply to variables scaled by the model.
@@ -249,6 +261,8 @@ class SCPSolver:
         self.cost = QuadraticCost(self.disc)
         self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
+        self._hess_diag = np.flatnonzero(self.disc.hess_rows == self.disc.hess_cols)
+        self._hess_diag_var = self.disc.hess_rows[self._hess_diag]
         self.solve_time_s = 0.0
         self._begin(guess)
         if self.settings.verbose:
@@ -303,6 +317,8 @@ class SCPSolver:
         self._last_virtual = np.inf
         self._defect_at_raise = None
         self._warm = None
+        self._active = None          # variables the last accepted QP held on a bound
+        self._held = None            # ... and the one before it too
         self._consecutive_failures = 0
         self._t_start = time.perf_counter()
         # the first iteration linearises at this very point: integrate once, with sensitivities
@@ -361,6 +377,12 @@ class SCPSolver:
             # only while the linearised defects can be met: with a virtual control in play the
             # Gauss-Newton term that convexifies the curvature would also weigh the violation
             curvature = disc.lagrangian_hessian(X, U, self.duals)
+            if self._held is not None:
+                # the curvature is only needed definite where the bounds let the step move, but
+                # the QP's test takes the defects' null space whole: with the pump on its rate
+                # limit it fails, and every step would be a first-order one (linear convergence)
+                where = self._hess_diag[self._held[self._hess_diag_var]]
+                curvature[where] += ACTIVE_BOUND_CURVATURE / self.qp.z_scale[disc.hess_rows[where]] ** 2
         data = self.qp.data(self.z, c, jac, self.radius, curvature)
         t2 = time.perf_counter()
         sol = self.backend.solve(data, self._warm)
@@ -405,6 +427,12 @@ class SCPSolver:
             self.merit = self._merit(self.z, self.c)
             self._warm = (sol.x, sol.y)
             self.duals = sol.y[:self.qp.n_c] / self.qp.c_scale
+            active = self._active_bounds(sol.y)
+            # held: on its bound in this step's QP and the last one's (a variable that just
+            # reached or is leaving its bound keeps its own curvature)
+            held = active & self._active if active is not None and self._active is not None else None
+            self._held = held if held is not None and held.any() else None
+            self._active = active
             needed = s.penalty_dual_factor * float(np.abs(sol.y[:self.qp.n_c]).max(initial=0.0))
             if self.penalty < needed:
                 self._set_penalty(min(needed, s.penalty_max))
@@ -416,6 +444,17 @@ class SCPSolver:
                      t1 - t0, t2 - t1)
         self._check_convergence(step_norm, predicted, s.tol_cost * (1.0 + abs(self.merit)), accepted, sol)
         return self.status
+
+    def _active_bounds(self, y):
+        """The variables the last accepted QP held on a bound of ``z``: at the bound, with a
+        multiplier (None when there are none)."""
+        qp = self.qp
+        nc, nz = qp.n_c, qp.n_z
+        y_box = y[nc:nc + nz]
+        gap = ACTIVE_BOUND_GAP * qp.z_scale
+        at_bound = (np.abs(self.z - qp.z_lo) <= gap) | (np.abs(self.z - qp.z_hi) <= gap)
+        active = at_bound & ~qp.z_fixed & (np.abs(y_box) > ACTIVE_BOUND_MULTIPLIER)
+        return active if active.any() else None
 
     def _trial(self, sol):
         """The step of a QP solution: new point, its defects, ratio and predicted reduction."""

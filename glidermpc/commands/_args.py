@@ -286,10 +286,11 @@ def add_point_mass_problem_flags(p):
                                       why="a Slocum shallow pump gives about 40 cc/s"),
          "bound on |pump rate| [cc/s] (a Slocum shallow pump: 40)")
     p.add_argument("--fixed-pump", action="store_true", help="hold the pump at the constant rate (Wtf - Wt0)/tf")
-    p.add_argument("--solver", choices=("auto", "ipm", "osqp", "clarabel", "cvxpy"), default="auto",
+    p.add_argument("--solver", choices=("auto", "ipm", "condensed", "osqp", "clarabel", "cvxpy"), default="auto",
                    help="QP backend: auto (default: the banded interior-point method where numba runs, which a "
-                        "one-shot command skips for its start-up, else OSQP), ipm (the banded method, compiled), "
-                        "osqp, clarabel, cvxpy")
+                        "one-shot command skips for its start-up, else the condensed method), ipm (the banded "
+                        "method, compiled), condensed (numpy: the defects eliminated; QPs with inequality bounds "
+                        "go to OSQP), osqp, clarabel, cvxpy")
     add_vehicle_flag(p)
 
 

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from glidermpc.ocp.memo import StructureCache
+from glidermpc.ocp.qp.csc import CSCMatrix, coo_of
 
 __all__ = ["QuadraticCost"]
 
@@ -32,15 +32,22 @@ class QuadraticCost:
         free[list(prob.free_controls)] = True
         self.R_free = np.where(free, prob.R, 0.0)
         self.R_fixed = np.where(free, 0.0, prob.R)
-        mass = sp.csc_matrix(disc.control_mass)
+        m_rows, m_cols, m_vals = coo_of(disc.control_mass)
+        n_xvars = disc.n_nodes * disc.n_x
+        weights, Q = np.asarray(disc.state_weights, float), np.asarray(prob.Q, float)
 
         def build():
-            Pu = sp.kron(mass, sp.diags(self.R_free))
-            Px = sp.kron(sp.diags(disc.state_weights), sp.diags(prob.Q))
-            return sp.block_diag([Px, Pu], format="csc"), sp.kron(mass, sp.diags(self.R_fixed)).tocsc()
+            x_diag = np.outer(weights, Q).ravel()
+            x_index = np.arange(n_xvars)
+            u_rows, u_cols, u_vals = _kron_diagonal(m_rows, m_cols, m_vals, self.R_free, offset=n_xvars)
+            P = CSCMatrix.from_coo(np.concatenate([x_index, u_rows]), np.concatenate([x_index, u_cols]),
+                                   np.concatenate([x_diag, u_vals]), (disc.n_z, disc.n_z))
+            f_rows, f_cols, f_vals = _kron_diagonal(m_rows, m_cols, m_vals, self.R_fixed, offset=0)
+            n_uvars = disc.n_z - n_xvars
+            return P, CSCMatrix.from_coo(f_rows, f_cols, f_vals, (n_uvars, n_uvars))
 
-        P, Pu_fixed = _MATRICES.get(build, np.array(mass.shape), mass.indptr, mass.indices, mass.data, self.R_free,
-                                    self.R_fixed, np.asarray(disc.state_weights, float), np.asarray(prob.Q, float))
+        P, Pu_fixed = _MATRICES.get(build, m_rows, m_cols, m_vals, self.R_free, self.R_fixed, weights, Q,
+                                    disc.n_z)
         self.P, self._Pu_fixed = P.copy(), Pu_fixed.copy()
         self.set_reference(prob.x_track, prob.u_track)
         self.n_x_vars = disc.n_nodes * disc.n_x
@@ -88,3 +95,13 @@ class QuadraticCost:
             if prob.Q[i] > 0:
                 out[f"track_{name}"] = 0.5 * prob.Q[i] * float(disc.state_weights @ X[:, i] ** 2)
         return out
+
+
+def _kron_diagonal(rows, cols, values, diagonal, offset):
+    """Entries of kron(M, diag(d)) from M's entries, the zero ones left out, shifted by ``offset``."""
+    n = diagonal.size
+    keep = diagonal != 0
+    component = np.arange(n)[keep]
+    r = (rows[:, None] * n + component[None, :]).ravel() + offset
+    c = (cols[:, None] * n + component[None, :]).ravel() + offset
+    return r, c, (values[:, None] * diagonal[None, keep]).ravel()

@@ -34,6 +34,11 @@ class NodeLayout:
         """
         return self.n_nodes * self.n_x + k * self.n_u + j
 
+    def stage_of_variables(self) -> np.ndarray:
+        """The node of each entry of ``z`` (a state's node, or a control's control node)."""
+        return np.concatenate([np.repeat(np.arange(self.n_nodes), self.n_x),
+                               np.repeat(np.arange(self.n_unodes), self.n_u)])
+
     def pack(self, X, U) -> np.ndarray:
         """Stack states ``X`` ``(n_nodes, n_x)`` and controls ``U`` ``(n_unodes, n_u)`` into ``z``.
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from glidermpc.ocp.kernels import _A as DP_A, _C as DP_C, _E as DP_E, DOPRI5_B as DP_B
+from glidermpc.ocp.scan import affine_scan
 
 __all__ = ["fly_intervals"]
 
@@ -96,20 +97,9 @@ def _interval_maps(model, t, U, foh, Y, scale, rtol, atol):
 
 def _chain(x0, end, S, Y):
     """x_{k+1} = end_k + S_k (x_k - Y_k) from x_0 = x0, by a log-depth scan of affine maps."""
-    N, n = end.shape
-    M = S.copy()                                   # x_{k+1} = M_k x_k + c_k
     c = end - np.einsum("kij,kj->ki", S, Y)
-    # after the scan, (M_k, c_k) maps x_0 to x_{k+1}
-    shift = 1
-    while shift < N:
-        M_prev, c_prev = M[:-shift], c[:-shift]
-        c_new = c.copy()
-        M_new = M.copy()
-        M_new[shift:] = np.einsum("kij,kjl->kil", M[shift:], M_prev)
-        c_new[shift:] = np.einsum("kij,kj->ki", M[shift:], c_prev) + c[shift:]
-        M, c = M_new, c_new
-        shift *= 2
-    return np.vstack([x0[None, :], np.einsum("kij,j->ki", M, x0) + c])
+    c[0] += S[0] @ x0
+    return np.vstack([x0[None, :], affine_scan(S, c)])
 
 
 def fly_intervals(model, t, U, foh, x0, Y, rtol=1e-10, atol=1e-12):

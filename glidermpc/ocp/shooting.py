@@ -14,11 +14,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from glidermpc.ocp.integrate import rk4_interval
 from glidermpc.ocp.layout import NodeLayout
 from glidermpc.ocp.problem import OptimalControlProblem
+from glidermpc.ocp.qp.csc import CSCMatrix
 
 __all__ = ["MultipleShooting", "Discretization"]
 
@@ -113,6 +113,8 @@ class Discretization(NodeLayout):
         self.jac_rows = np.concatenate([r.ravel() for r in rows])
         self.jac_cols = np.concatenate([c.ravel() for c in cols])
         self._minus_identity = -np.ones(N * nx)
+        # the defect of row k nx + i sets x_{k+1, i}: the chain that condensing eliminates
+        self.defect_state_columns = np.arange(N * nx) + nx
 
     def _build_hessian_pattern(self):
         """Per-node blocks over (x_k, u_k): where the dynamics' curvature enters the QP."""
@@ -154,11 +156,15 @@ class Discretization(NodeLayout):
         """Mass matrix M with 1/2 ∫ u_j(t)^2 dt = 1/2 U_j' M U_j for the chosen control form."""
         h = self.h
         if not self.foh:
-            return sp.diags(h).tocsc()
+            k = np.arange(self.N)
+            return CSCMatrix.from_coo(k, k, h, (self.N, self.N))
         main = np.zeros(self.N + 1)
         main[:-1] += h / 3.0
         main[1:] += h / 3.0
-        return sp.diags([h / 6.0, main, h / 6.0], [-1, 0, 1]).tocsc()
+        k = np.arange(self.N)
+        rows = np.concatenate([np.arange(self.N + 1), k, k + 1])
+        cols = np.concatenate([np.arange(self.N + 1), k + 1, k])
+        return CSCMatrix.from_coo(rows, cols, np.concatenate([main, h / 6.0, h / 6.0]), (self.N + 1, self.N + 1))
 
     # -- dynamics --------------------------------------------------------------------
     def propagate(self, X, U, sensitivities=False):

@@ -17,8 +17,8 @@ With second-order information, Ps also holds the dynamics' Lagrangian curvature 
 the last duals) plus sigma Js'Js, and qs the term sigma Js'(c / E). On the linearised defects
 (Js d = -c / E) the added term is zero, so the step is the SQP step; elsewhere it lifts H to a
 positive definite matrix (Finsler's lemma), which keeps the QP convex without clipping the
-curvature that Newton's method needs. sigma grows tenfold until a banded Cholesky
-factorisation succeeds.
+curvature that Newton's method needs. sigma grows tenfold until a Cholesky factorisation
+succeeds (:mod:`glidermpc.ocp.qp.convexity`).
 
 The matrix A = [[Js, -I, I], [I]] keeps one sparsity pattern for every iteration: only the
 values of Js and the vectors change, so OSQP is set up once and then updated.
@@ -28,11 +28,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from glidermpc.ocp.memo import StructureCache
+from glidermpc.ocp.qp.convexity import convexity_method, convexity_test
+from glidermpc.ocp.qp.csc import CSCMatrix, coo_of
 
-__all__ = ["QPData", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT", "GAUSS_NEWTON_WEIGHT_MAX"]
+__all__ = ["QPData", "TrajectoryStructure", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT", "GAUSS_NEWTON_WEIGHT_MAX"]
 
 #: Weight of the controls in the trust-region metric, relative to the states'.
 CONTROL_TRUST_WEIGHT = 1e-2
@@ -43,69 +44,17 @@ GAUSS_NEWTON_WEIGHT = 10.0
 GAUSS_NEWTON_WEIGHT_MAX = 1e6
 
 
-class _BandedCheck:
-    """Positive-definiteness test of the step block of P by a banded Cholesky factorisation.
-
-    The variables are reordered once by reverse Cuthill-McKee, which brings a trajectory's
-    pattern (couplings only between neighbouring nodes) to a narrow band: the test then costs
-    O(n b^2) instead of a dense O(n^3).
-    """
-
-    def __init__(self, P, n):
-        from scipy.sparse.csgraph import reverse_cuthill_mckee
-
-        block = P[:n, :n]
-        sym = (abs(block) + abs(block).T).tocsr()
-        order = reverse_cuthill_mckee(sym, symmetric_mode=True)
-        where = np.empty(n, dtype=np.int64)
-        where[order] = np.arange(n)
-        Pc = P.tocoo()
-        inside = (Pc.row < n) & (Pc.col < n)
-        i, j = where[Pc.row[inside]], where[Pc.col[inside]]
-        lo, hi = np.minimum(i, j), np.maximum(i, j)
-        self.bandwidth = int((hi - lo).max()) if lo.size else 0
-        self.n = n
-        # a wide band (a global collocation's dense differentiation matrix) costs more as a
-        # band than as a dense matrix
-        self.dense = self.bandwidth > n // 8
-        self._rows, self._cols = lo, hi
-        # P.data is in CSC order, which is the order of tocoo(): the same positions
-        self._positions = np.flatnonzero(inside)
-        self._band_index = (self.bandwidth + lo - hi) * n + hi
-
-    def positive_definite(self, data) -> bool:
-        """Whether the step block of the matrix with values ``data`` (P's pattern) is definite."""
-        from scipy.linalg import LinAlgError, cholesky_banded
-
-        if self.dense:
-            M = np.zeros((self.n, self.n))
-            np.add.at(M, (self._rows, self._cols), data[self._positions])
-            M = np.triu(M) + np.triu(M, 1).T
-            try:
-                np.linalg.cholesky(M)
-            except np.linalg.LinAlgError:
-                return False
-            return True
-        ab = np.zeros((self.bandwidth + 1) * self.n)
-        np.add.at(ab, self._band_index, data[self._positions])
-        try:
-            cholesky_banded(ab.reshape(self.bandwidth + 1, self.n), lower=False, check_finite=False)
-        except LinAlgError:
-            return False
-        return True
-
-
 @dataclass
 class QPData:
     """min 1/2 x'Px + q'x  s.t.  l <= A x <= u, with P, A in CSC of a fixed pattern.
 
     Attributes
     ----------
-    P : scipy.sparse.csc_matrix
+    P : CSCMatrix or scipy.sparse.csc_matrix
         Upper triangle of the Hessian.
     q : ndarray
         Linear term.
-    A : scipy.sparse.csc_matrix
+    A : CSCMatrix or scipy.sparse.csc_matrix
         Constraint matrix (its ``data`` is refreshed in place each iteration).
     l, u : ndarray
         Constraint bounds; ``l == u`` marks an equality.
@@ -117,15 +66,40 @@ class QPData:
         the defects bound every variable in order. A backend may then solve the hard QP (no
         virtual control) first; its solution is the elastic QP's whenever the defects'
         multipliers stay below the L1 weight (exact penalty).
+    structure : TrajectoryStructure, optional
+        What the transcription says about the variables and the defect rows.
     """
 
-    P: sp.csc_matrix
+    P: "CSCMatrix"
     q: np.ndarray
-    A: sp.csc_matrix
+    A: "CSCMatrix"
     l: np.ndarray
     u: np.ndarray
     n_eq: int
     n_virtual: int = 0
+    structure: "TrajectoryStructure | None" = None
+
+
+@dataclass(frozen=True)
+class TrajectoryStructure:
+    """What a transcription tells QP backends about a trajectory QP's step variables.
+
+    Attributes
+    ----------
+    stages : ndarray
+        The node of each step variable; P couples only a node's variables with its own node's
+        and its neighbours'.
+    chain : ndarray or None
+        For a shooting transcription's defects: the column that each defect row sets (its
+        coefficient is -1, and its other columns are free ones or columns that earlier rows
+        set), which lets a backend eliminate them (:mod:`glidermpc.ocp.qp.condensed`).
+    chain_block : int
+        Defect rows per link of the chain (the states of one node).
+    """
+
+    stages: np.ndarray
+    chain: np.ndarray | None = None
+    chain_block: int = 0
 
 
 #: Patterns of the QPs built so far, by structure (solving the same problem family again, or a
@@ -141,7 +115,7 @@ class _QPPattern:
     ``[[Js, -I, I], [I]]``.
     """
 
-    def __init__(self, disc, nz, nc, n_var, free, cost_rows, cost_cols, second_order):
+    def __init__(self, disc, nz, nc, n_var, free, cost_rows, cost_cols, second_order, stages):
         diag = np.arange(nz)
         hr, hc = disc.hess_rows, disc.hess_cols
         self.hess_keep = (hr <= hc) & free[hr] & free[hc]
@@ -154,19 +128,17 @@ class _QPPattern:
         jr_pair, jc_pair = disc.jac_cols[self.pair_a], disc.jac_cols[self.pair_b]
         rows = np.concatenate([cost_rows, diag, hr[self.hess_keep], jr_pair])
         cols = np.concatenate([cost_cols, diag, hc[self.hess_keep], jc_pair])
-        self.P = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n_var, n_var)).tocsc()
-        self.P.sort_indices()
+        self.P = CSCMatrix.from_coo(rows, cols, 1.0, (n_var, n_var))
         self.cost_positions = self._positions(cost_rows, cost_cols)
         self.diag_positions = self._positions(diag, diag)
         self.hess_positions = self._positions(hr[self.hess_keep], hc[self.hess_keep])
         self.pair_positions = self._positions(jr_pair, jc_pair)
-        self.band = _BandedCheck(self.P, nz) if second_order else None
+        self.band = convexity_test(self.P, nz, stages) if second_order else None
         eye_c = np.arange(nc)
         rows = np.concatenate([disc.jac_rows, eye_c, eye_c, nc + np.arange(n_var)])
         cols = np.concatenate([disc.jac_cols, nz + eye_c, nz + nc + eye_c, np.arange(n_var)])
         nnz = rows.size
-        tagged = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)),
-                               shape=(nc + n_var, n_var)).tocsc()
+        tagged = CSCMatrix.from_coo(rows, cols, np.arange(1, nnz + 1, dtype=float), (nc + n_var, n_var))
         if tagged.nnz != nnz:
             raise ValueError("the discretisation's Jacobian pattern has duplicate entries")
         self.A_perm = tagged.data.astype(np.int64) - 1
@@ -176,8 +148,7 @@ class _QPPattern:
         """Positions in ``P.data`` of the entries (rows, cols) of its pattern."""
         P = self.P
         n = P.shape[0]
-        col_of = np.repeat(np.arange(n), np.diff(P.indptr))
-        keys = col_of.astype(np.int64) * n + P.indices
+        keys = P.column_indices() * n + P.indices
         return np.searchsorted(keys, np.asarray(cols, np.int64) * n + np.asarray(rows, np.int64))
 
 
@@ -222,10 +193,10 @@ class TrustRegionQP:
         self.c_scale = disc.constraint_scale
         self._jac_factor = self.z_scale[disc.jac_cols] / self.c_scale[disc.jac_rows]
         # the cost's upper triangle in scaled variables, entry by entry (no sparse products)
-        cost_P = cost.P.tocoo()
-        upper = (cost_P.row <= cost_P.col) & (cost_P.data != 0)
-        cost_rows, cost_cols = cost_P.row[upper].astype(np.int64), cost_P.col[upper].astype(np.int64)
-        cost_vals = cost_P.data[upper] * self.z_scale[cost_rows] * self.z_scale[cost_cols]
+        P_rows, P_cols, P_vals = coo_of(cost.P)
+        upper = (P_rows <= P_cols) & (P_vals != 0)
+        cost_rows, cost_cols = P_rows[upper], P_cols[upper]
+        cost_vals = P_vals[upper] * self.z_scale[cost_rows] * self.z_scale[cost_cols]
         curvature = cost_vals[cost_rows == cost_cols]
         # the cost is divided by its typical curvature, so that a trust radius of 1 and the
         # penalty mean the same whatever the weights R and Q are
@@ -233,9 +204,13 @@ class TrustRegionQP:
         cost_vals = cost_vals / self.cost_scale
         self.z_lo, self.z_hi, self.z_fixed = self._variable_bounds(prob, disc)
         free = ~self.z_fixed
-        pattern = _PATTERNS.get(lambda: _QPPattern(disc, nz, nc, self.n_var, free, cost_rows, cost_cols, second_order),
+        stages = disc.stage_of_variables()
+        pattern = _PATTERNS.get(lambda: _QPPattern(disc, nz, nc, self.n_var, free, cost_rows, cost_cols, second_order,
+                                                   stages),
                                 nz, nc, second_order, free, cost_rows, cost_cols, disc.hess_rows, disc.hess_cols,
-                                disc.jac_rows, disc.jac_cols)
+                                disc.jac_rows, disc.jac_cols, stages, convexity_method())
+        chain = getattr(disc, "defect_state_columns", None)
+        self.structure = TrajectoryStructure(stages, chain, disc.n_x if chain is not None else 0)
         hr, hc = disc.hess_rows, disc.hess_cols
         self._hess_keep = pattern.hess_keep
         self._pair_a, self._pair_b = pattern.pair_a, pattern.pair_b
@@ -343,7 +318,27 @@ class TrustRegionQP:
         hi_d = np.maximum((self.z_hi - z) / s, lo_d)
         l = np.concatenate([rhs, lo_d, np.zeros(2 * nc)])
         u = np.concatenate([rhs, hi_d, np.full(2 * nc, np.inf)])
-        return QPData(self.P, self._linear_term(rhs), self.A, l, u, nc, nc)
+        return QPData(self.P, self._linear_term(rhs), self.A, l, u, nc, nc, structure=self.structure)
+
+    def adapt_to(self, backend) -> None:
+        """Let ``backend`` judge convexity its own way, where it offers a ``convexity_test(qp)``.
+
+        The condensed method solves on the defects' null space, where sigma J'J vanishes: its
+        test (the reduced Hessian's Cholesky factorisation) is one per iteration, whatever
+        sigma, and its solve reuses the factorisation.
+        """
+        maker = getattr(backend, "convexity_test", None)
+        if maker is None or self._band is None:
+            return
+        test = maker(self)
+        if test is not None:
+            self._band = test
+
+    def hard_pattern(self) -> QPData:
+        """The pattern of the hard QP (no virtual controls): P and A's leading blocks, no values."""
+        nz, nc = self.n_z, self.n_c
+        return QPData(self.P.leading(nz, nz), None, self.A.leading(nc + nz, nz), None, None, nc,
+                      structure=self.structure)
 
     def _convexify(self, P, Js, trust) -> float:
         """Add sigma J'J (zero on the linearised defects) until the step's Hessian is positive definite.
@@ -356,7 +351,9 @@ class TrustRegionQP:
         jtj = Js[self._pair_a] * Js[self._pair_b]
         base = P.copy()
         sigma = max(GAUSS_NEWTON_WEIGHT, self.sigma / 10.0)
-        while sigma <= GAUSS_NEWTON_WEIGHT_MAX:
+        # a test on the null space of the defects is blind to sigma: one try decides
+        largest = sigma if getattr(self._band, "null_space", False) else GAUSS_NEWTON_WEIGHT_MAX
+        while sigma <= largest:
             P[:] = base
             np.add.at(P, self._pair_pos, sigma * jtj)
             if self._band.positive_definite(P):

@@ -11,9 +11,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from glidermpc.ocp.qp.assemble import QPData
+from glidermpc.ocp.qp.csc import CSCMatrix, as_scipy
 
 __all__ = ["QPSolution", "OSQPBackend", "ClarabelBackend", "CvxpyBackend", "OSQP_SETTINGS"]
 
@@ -128,7 +128,7 @@ class OSQPBackend:
         try:
             if self._solver is None:
                 self._solver = osqp.OSQP()
-                self._solver.setup(data.P, data.q, data.A, l, u, **self.settings)
+                self._solver.setup(as_scipy(data.P), data.q, as_scipy(data.A), l, u, **self.settings)
                 self._n_setups += 1
                 self._P_last = data.P.data.copy()
             else:
@@ -170,17 +170,15 @@ class OSQPBackend:
         nc = data.n_eq
         nz = data.P.shape[0] - 2 * data.n_virtual
         if self._hard is None:
-            P = data.P[:nz, :nz].tocsc()
-            A = data.A[:nc + nz, :nz].tocsc()
-            P.sort_indices()
-            A.sort_indices()
+            P = _leading(data.P, nz, nz)
+            A = _leading(data.A, nc + nz, nz)
             if P.nnz != data.P.indptr[nz] or A.nnz != data.A.indptr[nz]:
                 raise ValueError("QPData with virtual controls must couple them to nothing but their rows")
             self._hard = (nz, P, A)
         nz, P, A = self._hard
         P.data = data.P.data[:P.nnz]
         A.data = data.A.data[:A.nnz]
-        return nz, QPData(P, data.q[:nz], A, data.l[:nc + nz], data.u[:nc + nz], nc)
+        return nz, QPData(P, data.q[:nz], A, data.l[:nc + nz], data.u[:nc + nz], nc, structure=data.structure)
 
     def _solve_hard_first(self, data, warm, t0) -> QPSolution:
         nc = data.n_eq
@@ -211,6 +209,15 @@ class OSQPBackend:
         return ClarabelBackend().solve(data)
 
 
+def _leading(matrix, n_rows, n_cols):
+    """The leading block of a CSC matrix, in its own type, its entries in storage order."""
+    if isinstance(matrix, CSCMatrix):
+        return matrix.leading(n_rows, n_cols)
+    block = matrix[:n_rows, :n_cols].tocsc()
+    block.sort_indices()
+    return block
+
+
 def _data_problem(data, l, u) -> str:
     """Why a QP cannot be handed to a solver (non-finite data, crossed bounds), or ``""``."""
     if not (np.all(np.isfinite(data.P.data)) and np.all(np.isfinite(data.q)) and np.all(np.isfinite(data.A.data))):
@@ -231,7 +238,9 @@ class _ConeForm:
     """
 
     def __init__(self, data):
-        A = data.A.tocsr()
+        import scipy.sparse as sp
+
+        A = as_scipy(data.A).tocsr()
         self.n_rows = A.shape[0]
         self.eq = np.flatnonzero(data.l == data.u)
         self.up = np.flatnonzero((data.l != data.u) & np.isfinite(data.u))
@@ -268,6 +277,8 @@ class ClarabelBackend:
         """Solve the QP ``data``; ``warm`` is ignored (an interior-point method starts inside)."""
         import clarabel
 
+        import scipy.sparse as sp
+
         t0 = time.perf_counter()
         form = _ConeForm(data)
         A = sp.vstack([form.A_eq, form.A_in], format="csc")
@@ -281,7 +292,7 @@ class ClarabelBackend:
         if problem:
             return QPSolution(False, None, None, f"clarabel refused the QP: {problem}", 0, time.perf_counter() - t0)
         try:
-            sol = clarabel.DefaultSolver(data.P, data.q, A, b, cones, settings).solve()
+            sol = clarabel.DefaultSolver(as_scipy(data.P), data.q, A, b, cones, settings).solve()
         except Exception as exc:         # Clarabel raises its own (Rust panic) types on bad data
             return QPSolution(False, None, None, f"clarabel error {type(exc).__name__}: {exc}", 0,
                               time.perf_counter() - t0)
@@ -315,11 +326,13 @@ class CvxpyBackend:
     def solve(self, data, warm=None) -> QPSolution:
         """Solve the QP ``data`` with cvxpy; ``warm`` is ignored."""
         import cvxpy as cp
+        import scipy.sparse as sp
 
         t0 = time.perf_counter()
         n = data.P.shape[0]
         x = cp.Variable(n)
-        Pfull = (data.P + data.P.T - sp.diags(data.P.diagonal())).tocsc()
+        P = as_scipy(data.P)
+        Pfull = (P + P.T - sp.diags(P.diagonal())).tocsc()
         form = _ConeForm(data)
         cons = [form.A_eq @ x == form.b_eq, form.A_in @ x <= form.b_in]
         if self.extra_constraints is not None:

@@ -1,0 +1,315 @@
+"""The trajectory QP condensed: the defects eliminated along their chain, in numpy alone.
+
+A shooting transcription's defect rows form a chain: row block k sets the states of node k + 1
+(coefficient -1) from node k's states and the controls. Solving the chain for those states
+leaves a dense QP in the free controls alone,
+
+    minimise 1/2 w' H w + g' w   subject to   E w = e   (the states that are fixed: the target),
+
+with H = Z' P Z on the null space Z of the defects. The chain is solved for every node at once
+by a log-depth scan (:func:`glidermpc.ocp.scan.affine_scan`), H is factorised densely, and the
+defects' multipliers come back from the states' stationarity by the same scan run backwards.
+Nothing here imports scipy, which is the point: a one-shot solve then starts in a fraction of
+the time (the command line's ``pullup`` and ``steady``).
+
+It takes the hard QP of the SCP's subproblem (rows: the defects, then one bound row per
+variable) when its only bounds fix variables; a QP with inequality bounds, with more free
+inputs than :data:`MAX_INPUTS`, or without a chain goes to OSQP, and one it cannot solve (a
+reduced Hessian that is not definite, an inaccurate solution) to Clarabel, counted in
+``fallbacks``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from glidermpc.ocp.qp.backends import OSQPBackend, QPSolution, _data_problem
+from glidermpc.ocp.qp.convexity import StageBlocks
+from glidermpc.ocp.qp.csc import coo_of
+from glidermpc.ocp.scan import LinearChain
+
+__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "ZERO_ROW", "KKT_TOLERANCE"]
+
+#: Most variables the chain does not set (the controls and the first node's states) that the
+#: dense reduced Hessian is built for: it costs O(n_c n_w^2) to form and O(n_w^3) to
+#: factorise, which passes OSQP's sparse solve beyond a few hundred.
+MAX_INPUTS = 400
+#: Size of a row of the fixed states' constraints, relative to the largest, below which the
+#: free inputs do not reach that state at all.
+ZERO_ROW = 1e-12
+#: Largest relative residual of the full QP's optimality conditions (stationarity against the
+#: size of the gradient, the defects against their right-hand side) that a solution may keep.
+KKT_TOLERANCE = 1e-7
+
+
+class ChainCondenser:
+    """The pattern of one family of hard QPs ``[J; I]`` with a defect chain, and its elimination.
+
+    Parameters
+    ----------
+    data : QPData
+        A hard QP (no virtual controls) whose ``structure`` names the column each defect row
+        sets and the node of each variable.
+    """
+
+    def __init__(self, data):
+        self.suitable = False
+        nc, n = data.n_eq, data.P.shape[0]
+        st = data.structure
+        if st is None or st.chain is None or data.n_virtual or data.A.shape != (nc + n, n):
+            return
+        b = int(st.chain_block)
+        if b <= 0 or nc % b or st.stages.size != n:
+            return
+        rows, cols, values = coo_of(data.A)
+        box = rows >= nc
+        if not (np.count_nonzero(box) == n and np.array_equal(rows[box] - nc, cols[box]) and np.all(values[box] == 1.0)):
+            return
+        dep = np.asarray(st.chain, np.int64)
+        jr, jc = rows[~box], cols[~box]
+        is_dep = np.zeros(n, bool)
+        is_dep[dep] = True
+        link_of = np.full(n, -1, np.int64)
+        link_of[dep] = np.arange(nc) // b
+        slot_of = np.zeros(n, np.int64)
+        slot_of[dep] = np.arange(nc) % b
+        at_dep = jc == dep[jr]
+        prior = is_dep[jc] & ~at_dep
+        if np.count_nonzero(at_dep) != nc or np.any(link_of[jc[prior]] != jr[prior] // b - 1):
+            return
+        independent = np.flatnonzero(~is_dep)
+        if independent.size > MAX_INPUTS:
+            return
+        self.blocks = StageBlocks(data.P, n, st.stages)
+        if not self.blocks.suitable:
+            return
+        position = np.full(n, -1, np.int64)
+        position[independent] = np.arange(independent.size)
+        self.n, self.n_c, self.chain_block, self.links = n, nc, b, nc // b
+        self.dep, self.independent = dep, independent
+        self.j_positions, self.j_rows, self.j_cols = np.flatnonzero(~box), jr, jc
+        self.at_dep, self.prior, self.free_entry = at_dep, prior, ~is_dep[jc]
+        self.L_index = jr[prior] * b + slot_of[jc[prior]]
+        self.JI_index = jr[self.free_entry] * independent.size + position[jc[self.free_entry]]
+        self.suitable = True
+        self._chain_key = self._reduced_key = None
+
+    def _chain(self, J_values, fixed):
+        """The chain's transitions L and its solution T (d_dep = T d_independent - (I - L)^-1 r)."""
+        key = (J_values.tobytes(), fixed.tobytes())
+        if key != self._chain_key:
+            b, K, nI = self.chain_block, self.links, self.independent.size
+            L = np.zeros(K * b * b)
+            L[self.L_index] = J_values[self.prior]
+            JI = np.zeros(self.n_c * nI)
+            JI[self.JI_index] = J_values[self.free_entry]
+            L = L.reshape(K, b, b)
+            self.L = L
+            self.forward = LinearChain(L)
+            reverse = np.zeros_like(L)
+            reverse[1:] = L[:0:-1].transpose(0, 2, 1)
+            self.backward = LinearChain(reverse)
+            self.T = self.forward.solve(JI.reshape(K, b, nI)).reshape(self.n_c, nI)
+            self._chain_key = key
+        return self.T
+
+    def _reduced(self, P_values, fixed):
+        """The reduced Hessian H = Z' P Z on the free inputs, its Cholesky test, and Z by nodes."""
+        key = (P_values.tobytes(), self._chain_key)
+        if key == self._reduced_key:
+            return self._H
+        ind, blocks = self.independent, self.blocks
+        w_of = np.flatnonzero(~fixed[ind])
+        Tw = self.T[:, w_of]
+        S, bs = blocks.n_stages, blocks.block
+        Z = np.zeros((S * bs, w_of.size))
+        Z[blocks.flat[ind[w_of]], np.arange(w_of.size)] = 1.0
+        Z[blocks.flat[self.dep]] = Tw
+        Z = Z.reshape(S, bs, w_of.size)
+        D, C = blocks.blocks(P_values)
+        PZ = D @ Z
+        PZ[:-1] += C @ Z[1:]
+        PZ[1:] += C.transpose(0, 2, 1) @ Z[:-1]
+        PZ = PZ.reshape(S * bs, w_of.size)
+        H = PZ[blocks.flat[ind[w_of]]] + Tw.T @ PZ[blocks.flat[self.dep]]
+        try:
+            np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            H = None
+        self._H, self._reduced_key = H, key
+        return H
+
+    def solve(self, P_values, q, A_values, l, u):
+        """The hard QP's solution as ``(x, y, status)`` (``x`` None on failure).
+
+        Returns None when the QP's values do not fit the method (inequality bounds, a set
+        coefficient that is not -1, defect rows that are not equalities).
+
+        Parameters
+        ----------
+        P_values, A_values : ndarray
+            Values of P (upper triangle) and A on the pattern this condenser was built for.
+        q : ndarray
+            Linear term.
+        l, u : ndarray
+            Row bounds: the defects' right-hand side, then each variable's bounds.
+        """
+        nc, n = self.n_c, self.n
+        J_values = A_values[self.j_positions]
+        lo, hi = l[nc:], u[nc:]
+        fixed = lo == hi
+        if (not np.all(J_values[self.at_dep] == -1.0) or not np.array_equal(l[:nc], u[:nc])
+                or np.any(np.isfinite(lo[~fixed])) or np.any(np.isfinite(hi[~fixed]))):
+            return None
+        r = u[:nc]
+        T = self._chain(J_values, fixed)
+        H = self._reduced(P_values, fixed)
+        if H is None:
+            return None, None, "condensed: the reduced Hessian is not positive definite"
+        ind, D = self.independent, self.dep
+        w_of, f_of = np.flatnonzero(~fixed[ind]), np.flatnonzero(fixed[ind])
+        W, F = ind[w_of], ind[f_of]
+        Tw = T[:, w_of]
+        s = T[:, f_of] @ lo[F] + self.forward.solve(-r.reshape(self.links, self.chain_block)).ravel()
+        P_full = _symmetric_product(P_values, self.blocks)
+        d0 = np.zeros(n)
+        d0[F] = lo[F]
+        d0[D] = s
+        v0 = P_full(d0) + q
+        g = v0[W] + Tw.T @ v0[D]
+        set_dep = np.flatnonzero(fixed[D])
+        E = Tw[set_dep]
+        solved = _equality_qp(H, g, E, lo[D[set_dep]] - s[set_dep])
+        if solved is None:
+            return None, None, "condensed: the fixed states cannot be met (hard QP infeasible)"
+        w, nu = solved
+        d = d0
+        d[W] = w
+        d[D] = Tw @ w + s
+        # the defects' multipliers from the stationarity of the states they set: lam_k = h_k +
+        # L_{k+1}' lam_{k+1}, the chain run backwards
+        v = P_full(d) + q
+        h = v[D].copy()
+        h[set_dep] += nu
+        lam = self.backward.solve(h.reshape(self.links, self.chain_block)[::-1])[::-1].ravel()
+        y_box = -(v + np.bincount(self.j_cols, weights=J_values * lam[self.j_rows], minlength=n))
+        stationarity = np.abs(y_box[W]).max(initial=0.0) / (1.0 + np.abs(v).max())
+        defects = np.bincount(self.j_rows, weights=J_values * d[self.j_cols], minlength=nc) - r
+        primal = np.abs(defects).max(initial=0.0) / (1.0 + np.abs(r).max(initial=0.0))
+        if not (np.isfinite(stationarity) and np.isfinite(primal)) or max(stationarity, primal) > KKT_TOLERANCE:
+            return None, None, (f"condensed: inaccurate solution (stationarity {stationarity:.1e}, "
+                                f"defects {primal:.1e})")
+        y_box[W] = 0.0
+        y_box[D] = 0.0
+        y_box[D[set_dep]] = nu
+        return d, np.concatenate([lam, y_box]), "solved"
+
+
+def _symmetric_product(P_values, blocks):
+    """``x -> P x`` for the symmetric P whose upper triangle has ``P_values``, by node blocks."""
+    D, C = blocks.blocks(P_values)
+    S, b = blocks.n_stages, blocks.block
+    flat = blocks.flat
+
+    def product(x):
+        X = np.zeros(S * b)
+        X[flat] = x
+        X = X.reshape(S, b, 1)
+        Y = D @ X
+        Y[:-1] += C @ X[1:]
+        Y[1:] += C.transpose(0, 2, 1) @ X[:-1]
+        return Y.reshape(S * b)[flat]
+
+    return product
+
+
+def _equality_qp(H, g, E, e):
+    """min 1/2 w'Hw + g'w s.t. E w = e, by the Schur complement on E's multipliers.
+
+    Returns ``(w, nu)``, or None when the rows cannot be met. A row of E that is zero (a fixed
+    state that the free inputs do not reach, say a held actuator's) is dropped when its value
+    is already met, and makes the QP infeasible otherwise.
+    """
+    scale = np.abs(E).max(axis=1, initial=0.0) if E.size else np.zeros(0)
+    reached = scale > ZERO_ROW * (1.0 + np.abs(E).max(initial=0.0))
+    if np.any(np.abs(e[~reached]) > ZERO_ROW * (1.0 + np.abs(e).max(initial=0.0))):
+        return None
+    E_r = E[reached]
+    try:
+        solved = np.linalg.solve(H, np.column_stack([g, E_r.T]))
+        Hg, HEt = solved[:, 0], solved[:, 1:]
+        nu_r = np.linalg.solve(E_r @ HEt, -e[reached] - E_r @ Hg) if E_r.size else np.zeros(0)
+    except np.linalg.LinAlgError:
+        return None
+    nu = np.zeros(e.size)
+    nu[reached] = nu_r
+    return -(Hg + HEt @ nu_r), nu
+
+
+class ReducedHessianTest:
+    """Definiteness of a trust-region QP's Hessian on the null space of its linearised defects.
+
+    It is the reduced Hessian's Cholesky test, which :class:`CondensedBackend` then reuses for
+    the solve (the same condenser caches it).
+    """
+
+    null_space = True
+
+    def __init__(self, condenser, qp):
+        self.condenser, self.qp = condenser, qp
+
+    def positive_definite(self, data) -> bool:
+        """Whether the reduced Hessian of P's values ``data`` (at the QP's current Jacobian) is definite."""
+        c = self.condenser
+        fixed = self.qp.z_fixed
+        c._chain(self.qp.A.data[c.j_positions], fixed)
+        return c._reduced(data, fixed) is not None
+
+
+class CondensedBackend(OSQPBackend):
+    """The condensed method on the hard QP, OSQP for what it does not take, Clarabel after a failure.
+
+    Parameters
+    ----------
+    fallback : bool
+        Hand a QP it cannot solve to Clarabel. Default True.
+    """
+
+    name = "condensed"
+
+    def __init__(self, fallback: bool = True):
+        super().__init__(fallback=fallback)
+        self._condensers = {}
+        self.condensed_solves = 0
+
+    def convexity_test(self, qp):
+        """The null-space test for the trust-region QP ``qp``, or None when this method will not
+        take its QPs (then the full Hessian must be definite, for OSQP)."""
+        if np.any(np.isfinite(qp.z_lo) & ~qp.z_fixed) or np.any(np.isfinite(qp.z_hi) & ~qp.z_fixed):
+            return None
+        condenser = self._condenser(qp.hard_pattern())
+        return ReducedHessianTest(condenser, qp) if condenser else None
+
+    def _condenser(self, data):
+        key = (data.P.shape, data.A.shape, data.n_eq, data.P.nnz, data.A.nnz, data.structure is None)
+        if key not in self._condensers:
+            condenser = ChainCondenser(data)
+            self._condensers[key] = condenser if condenser.suitable else False
+        return self._condensers[key]
+
+    def _solve(self, data, elastic, warm, t0) -> QPSolution:
+        condenser = self._condenser(data)
+        if not condenser:
+            return super()._solve(data, elastic, warm, t0)
+        problem = _data_problem(data, data.l, data.u)
+        if problem:
+            return self._failed(f"condensed refused the QP: {problem}", elastic, t0)
+        out = condenser.solve(data.P.data, data.q, data.A.data, data.l, data.u)
+        if out is None:
+            return super()._solve(data, elastic, warm, t0)
+        x, y, status = out
+        self.condensed_solves += 1
+        if x is None:
+            return self._failed(status, elastic, t0)
+        return QPSolution(True, x, y, status, 1, time.perf_counter() - t0)

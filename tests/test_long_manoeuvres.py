@@ -123,3 +123,37 @@ def test_bounded_pump_long_tf_costs(tf, cost):
     assert r.status == "converged" and r.strategy == "continuation"
     assert r.cost == pytest.approx(cost, rel=1e-6)
     assert all(s["status"] == "converged" for s in r.attempts[0].steps)
+
+
+def test_transfer_keeps_the_arc_where_the_pump_sits_on_its_bound():
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    bound = U_from_pump_rate_ccps(40.0)
+    r = solve_pullup(report_problem(tf=60.0, pump_max=bound), fly_out=False)
+    U = r.U[:, 1]
+    on = np.abs(np.abs(U) - bound) <= 1e-6 * bound
+    arc = r.t[on].max() - r.t[on].min()
+    assert 20.0 < arc < 40.0            # some 30 s: the net-weight change at the pump's rate
+    disc = MultipleShooting().discretize(report_problem(tf=240.0, N=400, pump_max=bound))
+    X, Ug = transfer_guess(r, disc)
+    on_new = np.abs(np.abs(Ug[:, 1]) - bound) <= 1e-6 * bound
+    # the same arc at the same rate, on the new grid's spacing (0.6 s); not stretched fourfold
+    assert disc.t[on_new].max() - disc.t[on_new].min() == pytest.approx(arc, abs=2 * 0.6)
+    assert np.all(np.abs(Ug[:, 1]) <= bound * (1 + 1e-12))
+    # the states at the new grid follow the same path: the end of the arc at the same Wt
+    assert X[0] == pytest.approx(r.X[0]) and X[-1] == pytest.approx(r.X[-1])
+    assert X[:, 2].max() == pytest.approx(r.X[:, 2].max(), rel=1e-2)
+
+
+def test_transfer_without_a_bound_on_it_stretches_evenly():
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    r = solve_pullup(report_problem(tf=60.0), fly_out=False)
+    disc = MultipleShooting().discretize(report_problem(tf=120.0, N=100))
+    X, U = transfer_guess(r, disc)
+    assert np.allclose(X[1:-1], r.X[1:-1], rtol=0, atol=1e-12)       # the same fractions of tf
+    assert np.allclose(U[:, 1], r.U[:, 1] / 2, rtol=0, atol=1e-15)   # the pump's rate halves
+    assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)

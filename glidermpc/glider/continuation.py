@@ -10,7 +10,11 @@ on a coarse grid with a longer RK4 substep, and only the last solve is on the pr
 Stretching a trajectory x(t) of duration tf0 to duration tf1 keeps x at equal fractions of the
 manoeuvre, x1(s tf1) = x0(s tf0); the states and controls that are rates (the pump and battery
 rates, the pitch rate) scale by tf0 / tf1. A fixed constant rate (the held pump) scales the same
-way, so the held pump keeps covering the whole change of net weight.
+way, so the held pump keeps covering the whole change of net weight. An arc where a bounded
+rate sits on its bound (a pump at its rate limit) is not stretched: it keeps its duration and
+its rate, and the rest of the manoeuvre takes up the change of tf (with a 40 cc/s pump the
+stretched start of a step was a cost of 2-3.4 against an optimum of 1.39, and each step took
+15-50 iterations; keeping the arc, 7-9).
 """
 from __future__ import annotations
 
@@ -62,8 +66,61 @@ def _interp_columns(s_new, s_old, A):
     return np.stack([np.interp(s_new, s_old, A[:, j]) for j in range(A.shape[1])], axis=1)
 
 
+#: A rate control within this fraction of its bound's size sits on the bound [-] (a QP's
+#: interior-point answer lies within about 1e-10 of it).
+ON_BOUND_RTOL = 1e-6
+
+
+def _held_intervals(result):
+    """The intervals of ``result`` over which a bounded rate control sits on its bound.
+
+    A rate on its limit covers a fixed change in a fixed time: stretched with the rest it
+    would fall off the bound, and the stretched trajectory would spread that change over an
+    arc too long (at 40 cc/s the pump's arc lasts some 30 s whatever tf is).
+    """
+    prob = result.problem
+    U = np.asarray(result.U, float)
+    _, controls = rate_indices(prob.model)
+    on = np.zeros(U.shape[0], bool)
+    for j in controls:
+        if j in prob.fixed_controls:
+            continue
+        for bound in (prob.u_lo[j], prob.u_hi[j]):
+            if np.isfinite(bound) and bound != 0.0:
+                on |= np.abs(U[:, j] - bound) <= ON_BOUND_RTOL * abs(bound)
+    return on[:-1] & on[1:] if U.shape[0] == result.t.size else on
+
+
+def _time_map(result, tf1):
+    """Old times as a function of the new: the intervals where a rate control sits on its
+    bound keep their duration and the others share the change of tf; uniform stretching when
+    there are none (or they alone would outlast ``tf1``).
+
+    Returns ``(new node times, node factor)``: the old grid's nodes on the new time axis, and
+    at each old node the ratio d(old time)/d(new time) by which rates scale there.
+    """
+    t = np.asarray(result.t, float)
+    tf0 = float(t[-1])
+    dt = np.diff(t)
+    held = _held_intervals(result)
+    t_held = float(dt[held].sum())
+    free = tf0 - t_held
+    stretch = (tf1 - t_held) / free if free > 0.0 else -1.0
+    if t_held == 0.0 or tf1 == tf0 or not stretch > 0.0:
+        return t * (tf1 / tf0), np.full(t.size, tf0 / tf1)
+    new_dt = np.where(held, 1.0, stretch) * dt
+    t_new = np.concatenate([[0.0], np.cumsum(new_dt)]) * (tf1 / new_dt.sum())
+    touches = np.zeros(t.size, bool)         # a node at an end of a held interval stays on the bound
+    touches[:-1] |= held
+    touches[1:] |= held
+    return t_new, np.where(touches, 1.0, 1.0 / stretch)
+
+
 def transfer_guess(result, disc):
     """A solved trajectory moved onto another discretisation, stretched to its tf.
+
+    The arcs where a bounded rate control sits on its bound keep their duration (a pump on
+    its rate limit); the rest of the manoeuvre is stretched evenly to make up the new tf.
 
     Parameters
     ----------
@@ -78,22 +135,25 @@ def transfer_guess(result, disc):
         States ``(n_nodes, n_x)`` and control nodes ``(n_unodes, n_u)``.
     """
     prob = disc.problem
-    tf0, tf1 = float(result.problem.tf), float(prob.tf)
-    factor = tf0 / tf1
-    X = _interp_columns(disc.t / tf1, result.t / tf0, np.asarray(result.X, float))
-    t_u_old = np.asarray(result.disc.t_u, float) / tf0
+    tf1 = float(prob.tf)
+    t_old = np.asarray(result.t, float)
+    t_map, factor = _time_map(result, tf1)
+    s_nodes = np.interp(disc.t, t_map, t_old)            # old time of each new node
+    X = _interp_columns(s_nodes, t_old, np.asarray(result.X, float))
+    t_u_old = np.asarray(result.disc.t_u, float)
     U_old = np.asarray(result.U, float)
     if U_old.shape[0] != t_u_old.shape[0]:        # zero-order hold: one value per interval
-        t_u_old = 0.5 * (result.t[:-1] + result.t[1:]) / tf0
-    t_u_new = np.asarray(disc.t_u, float) / tf1
+        t_u_old = 0.5 * (t_old[:-1] + t_old[1:])
+    t_u_new = np.asarray(disc.t_u, float)
     if disc.n_unodes != disc.n_nodes:
-        t_u_new = 0.5 * (disc.t[:-1] + disc.t[1:]) / tf1
-    U = _interp_columns(t_u_new, t_u_old, U_old)
+        t_u_new = 0.5 * (disc.t[:-1] + disc.t[1:])
+    s_u = np.interp(t_u_new, t_map, t_old)
+    U = _interp_columns(s_u, t_u_old, U_old)
     states, controls = rate_indices(prob.model)
     for i in states:
-        X[:, i] *= factor
+        X[:, i] *= np.interp(s_nodes, t_old, factor)
     for j in controls:
-        U[:, j] *= factor
+        U[:, j] *= np.interp(s_u, t_old, factor)
     X[0] = prob.x0
     X[-1] = prob.xf
     for j, value in prob.fixed_controls.items():

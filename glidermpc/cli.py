@@ -48,19 +48,29 @@ class _UsageError(Exception):
     """A parse error, already formatted as one line."""
 
 
-_PARSER = None
+_PARSERS = {}
 
 
-def _parser():
-    """The parser, built once a process (a parse never changes it)."""
-    global _PARSER
-    if _PARSER is None:
-        _PARSER = build_parser()
-    return _PARSER
+def _parser(argv):
+    """The parser for ``argv``, built once a process (a parse never changes it): with the named
+    subcommand alone when ``argv`` starts with one (the other nine cost a tenth of a second to
+    build), else with all of them."""
+    from glidermpc.commands import COMMANDS
+
+    only = argv[0] if argv and argv[0] in COMMANDS else None
+    if only not in _PARSERS:
+        _PARSERS[only] = build_parser(None if only is None else (only,))
+    return _PARSERS[only]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``glidermpc`` command."""
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    """The argument parser of the ``glidermpc`` command.
+
+    Parameters
+    ----------
+    commands : sequence of str, optional
+        The subcommands to register (default all of them).
+    """
     from glidermpc import __version__
     from glidermpc.commands import COMMANDS
 
@@ -69,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", "-q", action="store_true",
                    help="print only errors (the files asked for are still written)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=GliderArgumentParser)
-    for name in COMMANDS:
+    for name in COMMANDS if commands is None else commands:
         importlib.import_module(f"glidermpc.commands.{name}").register(sub)
     for sp in sub.choices.values():
         if not sp.epilog:
@@ -211,7 +221,7 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     name = "glidermpc"
     try:
-        parser = _parser()
+        parser = _parser(argv)
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:            # --help, --version: argparse exits 0 after printing
@@ -223,6 +233,9 @@ def main(argv=None) -> int:
         check_outputs(parser, args)
         if not _one_shot(args):
             return _run(args)
+        # its QPs are small and dense: OpenBLAS's second thread only spins, and on a busy machine
+        # loses its core (a solve then takes seconds); numpy reads this when it loads, just below
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         from glidermpc.ocp.kernels import use_compiled
 
         previous = use_compiled(False)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 
 __all__ = ["atomic_write_text", "atomic_save_figure", "check_output_path", "check_output_dir", "same_file", "write_json", "json_safe"]
 
@@ -103,6 +102,8 @@ def _replace_atomically(path, write, suffix=""):
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     try:
+        import tempfile
+
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
     except OSError as exc:
         raise OSError(exc.errno, exc.strerror, path) from None

@@ -3,6 +3,7 @@ import csv
 import importlib.util
 import json
 import pathlib
+import tempfile
 
 import pytest
 
@@ -181,7 +182,7 @@ def test_oserror_at_write_time_names_the_users_path(tmp_path, capsys, monkeypatc
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(files.tempfile, "mkstemp", full)
+    monkeypatch.setattr(tempfile, "mkstemp", full)
     target = tmp_path / "s.json"
     assert main(["steady", "--json", str(target)]) == 2
     err = capsys.readouterr().err

@@ -7,21 +7,22 @@ not grow without end.
 """
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
 __all__ = ["structure_key", "StructureCache"]
 
 
-def structure_key(*parts) -> str:
-    """A key for the contents of ``parts`` (sizes, flags and index or value arrays)."""
-    h = hashlib.blake2b(digest_size=16)
+def structure_key(*parts) -> tuple:
+    """A key for the contents of ``parts`` (sizes, flags and index or value arrays).
+
+    The key holds the bytes themselves, so equal keys mean equal contents (no digest that two
+    structures could share).
+    """
+    key = []
     for part in parts:
         a = np.ascontiguousarray(part)
-        h.update(str((a.dtype, a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+        key.append((a.dtype.str, a.shape, a.tobytes()))
+    return tuple(key)
 
 
 class StructureCache:

@@ -126,16 +126,40 @@ def test_condensed_solves_the_scps_own_qps_as_clarabel_does():
         assert stationarity < 1e-8 * (1.0 + np.abs(data.q).max()) and violation < 1e-9
 
 
-def test_condensed_scp_reaches_the_same_optimum_without_numba():
+def test_elimination_tests_definiteness_on_the_constraints_null_space():
+    from glidermpc.ocp.qp.condensed import _Elimination
+
+    rng = np.random.default_rng(3)
+    n, m = 12, 3
+    E = rng.normal(size=(m, n))
+    basis = np.linalg.svd(E)[2][m:].T                 # orthonormal null space of E
+    for lowest in (-0.5, 0.2):
+        # indefinite on the whole space, and on E's null space with the lowest eigenvalue given
+        inside = basis @ np.diag(np.linspace(lowest, 3.0, n - m)) @ basis.T
+        H = inside + E.T @ np.diag([-4.0, 1.0, 2.0]) @ E
+        elim = _Elimination(E)
+        H_E = elim.reduce(H)
+        assert (np.linalg.eigvalsh(H_E).min() > 0) == (lowest > 0)
+        if lowest > 0:
+            g, e = rng.normal(size=n), rng.normal(size=m)
+            w, nu = elim.solve(H, H_E, g, e)
+            np.testing.assert_allclose(E @ w, e, atol=1e-12)
+            np.testing.assert_allclose(H @ w + g + E.T @ nu, 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("r_alpha", [100.0, 1.0])
+def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha):
+    # R_alpha = 1: the controls' Hessian is indefinite off the fixed final states' null space, so a
+    # test on the whole input space would drop the curvature at every iteration (64 iterations)
     previous = kernels.use_compiled(False)
     try:
-        ref = solve_pullup(report_problem(), solver="osqp")
-        ours = solve_pullup(report_problem(), solver="auto")
+        ref = solve_pullup(report_problem(r_alpha=r_alpha), solver="osqp")
+        ours = solve_pullup(report_problem(r_alpha=r_alpha), solver="auto")
     finally:
         kernels.use_compiled(previous)
     assert ours.status == ref.status == "converged"
     assert abs(ours.cost - ref.cost) <= 1e-10 * abs(ref.cost)
-    assert ours.iterations == ref.iterations
+    assert ours.iterations <= ref.iterations
     np.testing.assert_allclose(ours.X, ref.X, rtol=0, atol=1e-7)
     np.testing.assert_allclose(ours.U, ref.U, rtol=0, atol=1e-7)
 

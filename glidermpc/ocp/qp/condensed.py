@@ -29,15 +29,15 @@ from glidermpc.ocp.qp.convexity import StageBlocks
 from glidermpc.ocp.qp.csc import coo_of
 from glidermpc.ocp.scan import LinearChain
 
-__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "ZERO_ROW", "KKT_TOLERANCE"]
+__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE", "KKT_TOLERANCE"]
 
 #: Most variables the chain does not set (the controls and the first node's states) that the
 #: dense reduced Hessian is built for: it costs O(n_c n_w^2) to form and O(n_w^3) to
 #: factorise, which passes OSQP's sparse solve beyond a few hundred.
 MAX_INPUTS = 400
-#: Size of a row of the fixed states' constraints, relative to the largest, below which the
-#: free inputs do not reach that state at all.
-ZERO_ROW = 1e-12
+#: Pivot, relative to the largest entry, below which the remaining rows of the fixed states'
+#: constraints depend on the others (their values are then checked, not solved for).
+PIVOT_TOLERANCE = 1e-12
 #: Largest relative residual of the full QP's optimality conditions (stationarity against the
 #: size of the gradient, the defects against their right-hand side) that a solution may keep.
 KKT_TOLERANCE = 1e-7
@@ -111,11 +111,16 @@ class ChainCondenser:
             reverse[1:] = L[:0:-1].transpose(0, 2, 1)
             self.backward = LinearChain(reverse)
             self.T = self.forward.solve(JI.reshape(K, b, nI)).reshape(self.n_c, nI)
+            w_of = np.flatnonzero(~fixed[self.independent])
+            self.set_dep = np.flatnonzero(fixed[self.dep])
+            self.fixed_states = _Elimination(self.T[np.ix_(self.set_dep, w_of)])
             self._chain_key = key
+            self._reduced_key = None
         return self.T
 
     def _reduced(self, P_values, fixed):
-        """The reduced Hessian H = Z' P Z on the free inputs, its Cholesky test, and Z by nodes."""
+        """The Hessian H = Z' P Z on the free inputs, or None when it is not definite on the fixed
+        states' null space (the test is H_E's Cholesky factorisation, H_E cached)."""
         key = (P_values.tobytes(), self._chain_key)
         if key == self._reduced_key:
             return self._H
@@ -133,8 +138,9 @@ class ChainCondenser:
         PZ[1:] += C.transpose(0, 2, 1) @ Z[:-1]
         PZ = PZ.reshape(S * bs, w_of.size)
         H = PZ[blocks.flat[ind[w_of]]] + Tw.T @ PZ[blocks.flat[self.dep]]
+        self._H_E = self.fixed_states.reduce(H)
         try:
-            np.linalg.cholesky(H)
+            np.linalg.cholesky(self._H_E)
         except np.linalg.LinAlgError:
             H = None
         self._H, self._reduced_key = H, key
@@ -178,12 +184,15 @@ class ChainCondenser:
         d0[D] = s
         v0 = P_full(d0) + q
         g = v0[W] + Tw.T @ v0[D]
-        set_dep = np.flatnonzero(fixed[D])
-        E = Tw[set_dep]
-        solved = _equality_qp(H, g, E, lo[D[set_dep]] - s[set_dep])
-        if solved is None:
-            return None, None, "condensed: the fixed states cannot be met (hard QP infeasible)"
-        w, nu = solved
+        set_dep = self.set_dep
+        targets = lo[D[set_dep]] - s[set_dep]
+        try:
+            w, nu = self.fixed_states.solve(H, self._H_E, g, targets)
+        except np.linalg.LinAlgError:
+            return None, None, "condensed: singular reduced system"
+        missed = np.abs(Tw[set_dep] @ w - targets).max(initial=0.0) / (1.0 + np.abs(targets).max(initial=0.0))
+        if not missed <= KKT_TOLERANCE:
+            return None, None, f"condensed: the fixed states cannot be met (hard QP infeasible; off by {missed:.1e})"
         d = d0
         d[W] = w
         d[D] = Tw @ w + s
@@ -224,27 +233,61 @@ def _symmetric_product(P_values, blocks):
     return product
 
 
-def _equality_qp(H, g, E, e):
-    """min 1/2 w'Hw + g'w s.t. E w = e, by the Schur complement on E's multipliers.
+class _Elimination:
+    """The inputs w on ``E w = e`` as ``w_B = E_B^-1 (e - E_N w_N)``: basis columns B chosen by
+    Gaussian elimination with complete pivoting, one per independent row of E (rows that the
+    free inputs cannot move, a held actuator's state, say, have no basis column).
 
-    Returns ``(w, nu)``, or None when the rows cannot be met. A row of E that is zero (a fixed
-    state that the free inputs do not reach, say a held actuator's) is dropped when its value
-    is already met, and makes the QP infeasible otherwise.
+    Parameters
+    ----------
+    E : ndarray
+        ``(m, n)`` rows of the fixed states in the inputs.
     """
-    scale = np.abs(E).max(axis=1, initial=0.0) if E.size else np.zeros(0)
-    reached = scale > ZERO_ROW * (1.0 + np.abs(E).max(initial=0.0))
-    if np.any(np.abs(e[~reached]) > ZERO_ROW * (1.0 + np.abs(e).max(initial=0.0))):
-        return None
-    E_r = E[reached]
-    try:
-        solved = np.linalg.solve(H, np.column_stack([g, E_r.T]))
-        Hg, HEt = solved[:, 0], solved[:, 1:]
-        nu_r = np.linalg.solve(E_r @ HEt, -e[reached] - E_r @ Hg) if E_r.size else np.zeros(0)
-    except np.linalg.LinAlgError:
-        return None
-    nu = np.zeros(e.size)
-    nu[reached] = nu_r
-    return -(Hg + HEt @ nu_r), nu
+
+    def __init__(self, E):
+        m, n = E.shape
+        work = np.array(E, float)
+        scale = np.abs(work).max(initial=0.0)
+        left = np.ones(m, bool)
+        rows, cols = [], []
+        for _ in range(m):                  # one pass per fixed state (a few), not per node
+            size = np.where(left[:, None], np.abs(work), -1.0)
+            r, c = np.unravel_index(np.argmax(size), size.shape)
+            if size[r, c] <= PIVOT_TOLERANCE * scale:
+                break
+            rows.append(r)
+            cols.append(c)
+            left[r] = False
+            work[left] -= np.outer(work[left, c] / work[r, c], work[r])
+        self.rows, self.basis = np.array(rows, np.int64), np.array(cols, np.int64)
+        self.others = np.setdiff1d(np.arange(n), self.basis)
+        self.E_B = E[np.ix_(self.rows, self.basis)]
+        self.X = np.linalg.solve(self.E_B, E[np.ix_(self.rows, self.others)]) if rows else \
+            np.zeros((0, self.others.size))
+        self.m = m
+
+    def reduce(self, H):
+        """H on the null space of E: ``Q' H Q`` with ``Q = [-X; I]`` (rows B, then the others)."""
+        B, N, X = self.basis, self.others, self.X
+        H_NB = H[np.ix_(N, B)]
+        XtH_BB = X.T @ H[np.ix_(B, B)]
+        HX = H_NB @ X
+        return H[np.ix_(N, N)] - HX - HX.T + XtH_BB @ X
+
+    def solve(self, H, H_E, g, e):
+        """min 1/2 w'Hw + g'w s.t. E w = e, with ``H_E`` from :meth:`reduce`; returns (w, nu)."""
+        B, N, X = self.basis, self.others, self.X
+        w = np.zeros(g.size)
+        if B.size:
+            w[B] = np.linalg.solve(self.E_B, e[self.rows])
+        grad = H @ w + g
+        w_N = np.linalg.solve(H_E, -(grad[N] - X.T @ grad[B]))
+        w[N] = w_N
+        w[B] -= X @ w_N
+        nu = np.zeros(self.m)
+        if B.size:
+            nu[self.rows] = np.linalg.solve(self.E_B.T, -(H @ w + g)[B])
+        return w, nu
 
 
 class ReducedHessianTest:

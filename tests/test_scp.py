@@ -208,7 +208,7 @@ def _bounded_pump_solver(tf=60.0):
 def test_a_pump_held_on_its_rate_limit_keeps_the_curvature_of_the_other_variables(monkeypatch):
     # with the pump on its 40 cc/s bound the Lagrangian's curvature is indefinite on the defects'
     # null space but definite once the pump stays put; without the held bounds' curvature the QP
-    # dropped it at every iteration and the SCP converged linearly (44 iterations, now 9)
+    # dropped it at every iteration and the SCP converged linearly (44 iterations, now 13)
     import glidermpc.ocp.scp as scp
 
     s = _bounded_pump_solver()

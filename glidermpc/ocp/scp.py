@@ -25,12 +25,16 @@ __all__ = ["SCPSettings", "SCPSolver", "IterationRecord", "ITERATION_COLUMNS",
 ACTIVE_BOUND_GAP = 1e-8
 #: ... and the QP's multiplier of that bound exceeds this [normalised cost per scaled unit].
 ACTIVE_BOUND_MULTIPLIER = 1e-8
-#: Curvature added to a variable the last two accepted QPs both held on a bound, in place of
-#: the dynamics' curvature it carries there [normalised cost per scaled unit squared; the cost's
-#: largest is 1, the trust term at most 1e-2]. It keeps the variable where the bound holds it,
-#: so that the Hessian need only be definite on the other variables (1e2 is the least that
-#: does it for the pump on its rate limit at tf = 300 s).
+#: Curvature added on the diagonal of a variable the last two accepted QPs both held on a
+#: bound [normalised cost per scaled unit squared; the cost's largest is 1, the trust term at
+#: most 1e-2]. It keeps the variable where the bound holds it, so that the Hessian need only be
+#: definite on the other variables (1e2 is the least that does it for the pump on its rate
+#: limit at tf = 300 s) ...
 ACTIVE_BOUND_CURVATURE = 1e3
+#: ... once the scaled defects are below this [-]: near a solution, where the bounds that hold
+#: are settled. Before, the variable is free to cross to another bound (a terminal box on
+#: gamma(tf): held from the second iteration at 5e-3, it stayed on the steeper, dearer edge).
+HELD_BOUND_DEFECT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -261,7 +265,6 @@ class SCPSolver:
         self.cost = QuadraticCost(self.disc)
         self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
-        self.qp.adapt_to(self.backend)
         self._hess_diag = np.flatnonzero(self.disc.hess_rows == self.disc.hess_cols)
         self._hess_diag_var = self.disc.hess_rows[self._hess_diag]
         self.solve_time_s = 0.0
@@ -378,7 +381,7 @@ class SCPSolver:
             # only while the linearised defects can be met: with a virtual control in play the
             # Gauss-Newton term that convexifies the curvature would also weigh the violation
             curvature = disc.lagrangian_hessian(X, U, self.duals)
-            if self._held is not None:
+            if self._held is not None and self.defect_norm <= HELD_BOUND_DEFECT:
                 # the curvature is only needed definite where the bounds let the step move, but
                 # the QP's test takes the defects' null space whole: with the pump on its rate
                 # limit it fails, and every step would be a first-order one (linear convergence)

@@ -4,8 +4,8 @@
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
-is 30.77 s). Prints the status, cost, wall time, the strategy and each start's iterations, and
-the fly-out's largest terminal error.
+is 30.77 s). Prints the status, cost, wall time, the strategy and each start's iterations (a
+continuation's: every step's, anchor first), and the fly-out's largest terminal error.
 """
 import argparse
 import os
@@ -28,7 +28,9 @@ def main():
         r = solve_pullup(report_problem(tf=tf, pump_max=pump))
         elapsed = time.perf_counter() - t0
         err = max(abs(v) for v in r.flyout["target_error"].values())
-        starts = ", ".join(f"{a.start} {a.status} {a.iterations} it" for a in r.attempts)
+        starts = ", ".join(f"{a.start} {a.status} {a.iterations} it" +
+                           (f" [steps {'+'.join(str(st['iterations']) for st in a.steps)}]" if a.steps else "")
+                           for a in r.attempts)
         print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.7f}  {elapsed:5.2f} s  load {load:.2f}  "
               f"strategy {r.strategy} ({starts})  fly-out max error {err:.1e}", flush=True)
 

@@ -14,7 +14,7 @@ way, so the held pump keeps covering the whole change of net weight. An arc wher
 rate sits on its bound (a pump at its rate limit) is not stretched: it keeps its duration and
 its rate, and the rest of the manoeuvre takes up the change of tf (with a 40 cc/s pump the
 stretched start of a step was a cost of 2-3.4 against an optimum of 1.39, and each step took
-15-50 iterations; keeping the arc, 7-9).
+15-50 iterations; keeping the arc, 7-16).
 """
 from __future__ import annotations
 

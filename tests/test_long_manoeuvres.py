@@ -92,8 +92,9 @@ def test_tf_path_is_geometric():
 @pytest.mark.slow
 @pytest.mark.parametrize("tf", [90.0, 300.0])
 def test_point_mass_long_tf_with_a_bounded_pump(tf):
-    # a Slocum pump's 40 cc/s (shortest feasible tf 30.77 s): continuation's steps then take
-    # 15-85 iterations, beyond the default's first round, and go on instead of giving up
+    # a Slocum pump's 40 cc/s (shortest feasible tf 30.77 s): continuation's steps took 15-85
+    # iterations, beyond the default's first round (8-16 since the pump's arc keeps its duration
+    # on transfer and the curvature is kept off its bound)
     from glidermpc.glider.units import U_from_pump_rate_ccps, pump_rate_ccps_from_U
     from glidermpc.ocp.scp import SCPSettings
 

@@ -33,7 +33,7 @@ __all__ = ["rate_indices", "transfer_guess", "problem_at_tf", "tf_path", "contin
 
 #: Continuation settings: largest tf ratio of one step, intervals and RK4 substep [s] of the
 #: intermediate steps (by model class name), and the iteration budget of each step (unbounded,
-#: a step takes 5-10 iterations; with a pump bound of 40 cc/s, 15-85). The ratios
+#: a step takes 5-10 iterations; with a pump bound of 40 cc/s, 8-16). The ratios
 #: are measured: the rigid body (pump held) walks from 90 s to any tf up to 270 s in one step
 #: (4-6 iterations on the problem's grid, the same optima to 7 digits as steps of 2), the point
 #: mass needs steps of 2 (with 3, tf = 120, 250 and 300 s do not converge).

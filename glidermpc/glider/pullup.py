@@ -82,7 +82,8 @@ TRIAL_ITERATIONS = 40
 
 #: Scaled defect below which a start of the default strategy still running after its first
 #: round is taken as feasible and finished before the next start is tried [-] (continuation's
-#: last step with a 40 cc/s pump bound: 4e-6 and below after 40 iterations, converging in 50-70).
+#: last step with a 40 cc/s pump bound took 50-70 iterations, at 4e-6 and below after 40; since
+#: the pump's arc keeps its duration on transfer, 8-10).
 FEASIBLE_DEFECT = 1e-5
 
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running

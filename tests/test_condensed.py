@@ -4,6 +4,7 @@ The condensed method eliminates the defects along their chain; its solutions (pr
 must be those of Clarabel's interior-point method on the same QPs, and the SCP must reach the
 same optimum with it. The one-shot command must then run without importing scipy.
 """
+import math
 import subprocess
 import sys
 
@@ -110,6 +111,20 @@ def _kkt_residual(data, x, y):
     return np.abs(stationarity).max(), max(np.maximum(data.l - Ax, 0).max(), np.maximum(Ax - data.u, 0).max())
 
 
+def _bound_sign_violation(data, x, y):
+    """How far the row duals have the wrong sign: y <= 0 where only a lower bound can be active,
+    y >= 0 where only an upper one can, and y = 0 off every bound."""
+    A = sp.csc_matrix((data.A.data, data.A.indices, data.A.indptr), shape=data.A.shape)
+    Ax = A @ x
+    gap = 1e-9 * (1.0 + np.abs(Ax))
+    at_lower = np.abs(Ax - data.l) <= gap
+    at_upper = np.abs(Ax - data.u) <= gap
+    bad = np.where(at_lower & ~at_upper, np.maximum(y, 0), 0.0)
+    bad = np.maximum(bad, np.where(at_upper & ~at_lower, np.maximum(-y, 0), 0.0))
+    bad = np.maximum(bad, np.where(~at_lower & ~at_upper, np.abs(y), 0.0))
+    return bad.max()
+
+
 def test_condensed_solves_the_scps_own_qps_as_clarabel_does():
     recorder = _Recorder()
     r = solve_pullup(report_problem(), solver=recorder, fly_out=False)
@@ -127,7 +142,7 @@ def test_condensed_solves_the_scps_own_qps_as_clarabel_does():
 
 
 def test_elimination_tests_definiteness_on_the_constraints_null_space():
-    from glidermpc.ocp.qp.condensed import _Elimination
+    from glidermpc.ocp.qp.condensed import _active_set_qp, _Elimination
 
     rng = np.random.default_rng(3)
     n, m = 12, 3
@@ -142,9 +157,47 @@ def test_elimination_tests_definiteness_on_the_constraints_null_space():
         assert (np.linalg.eigvalsh(H_E).min() > 0) == (lowest > 0)
         if lowest > 0:
             g, e = rng.normal(size=n), rng.normal(size=m)
-            w, nu = elim.solve(H, H_E, g, e)
+            w, nu, _ = _active_set_qp(H, g, E, e, np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, np.int8))
             np.testing.assert_allclose(E @ w, e, atol=1e-12)
             np.testing.assert_allclose(H @ w + g + E.T @ nu, 0.0, atol=1e-10)
+
+
+def _check_box_kkt(H, g, E, e, lower, upper, solved):
+    w, nu, active = solved
+    mu = -(H @ w + g + E.T @ nu)                       # the bounds' multipliers
+    np.testing.assert_allclose(E @ w, e, atol=1e-10)
+    assert np.all(w >= lower - 1e-12) and np.all(w <= upper + 1e-12)
+    np.testing.assert_allclose(w[active < 0], lower[active < 0], atol=0)
+    np.testing.assert_allclose(w[active > 0], upper[active > 0], atol=0)
+    np.testing.assert_allclose(mu[active == 0], 0.0, atol=1e-9)
+    assert np.all(mu[active < 0] <= 1e-12) and np.all(mu[active > 0] >= -1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_active_set_meets_the_kkt_conditions_or_declines(seed):
+    from glidermpc.ocp.qp.condensed import _active_set_qp
+
+    rng = np.random.default_rng(seed)
+    n, m = 40, 2
+    # a trajectory-like Hessian: a definite band (neighbouring inputs coupled)
+    H = np.diag(rng.uniform(1.0, 2.0, n)) - 0.3 * (np.eye(n, k=1) + np.eye(n, k=-1))
+    E = rng.normal(size=(m, n))
+    lower, upper = np.full(n, -0.2), np.full(n, 0.2)
+    e = E @ rng.uniform(-0.1, 0.1, n)
+    g = rng.normal(size=n)
+    solved = _active_set_qp(H, g, E, e, lower, upper, np.zeros(n, np.int8))
+    assert solved is not None and np.count_nonzero(solved[2]) > 0
+    _check_box_kkt(H, g, E, e, lower, upper, solved)
+    # started from that answer's active set, it settles at once on the same point
+    again = _active_set_qp(H, g, E, e, lower, upper, solved[2])
+    np.testing.assert_allclose(again[0], solved[0], atol=1e-12)
+    # a Hessian definite only on E's null space, where the passes may go round: an answer, if
+    # any, is the optimum (else the QP goes to OSQP)
+    basis = np.linalg.svd(E)[2][m:].T
+    H2 = basis @ np.diag(np.linspace(0.2, 3.0, n - m)) @ basis.T + E.T @ np.diag([-4.0, 2.0]) @ E
+    tough = _active_set_qp(H2, 5 * g, E, e, lower / 2, upper / 2, np.zeros(n, np.int8))
+    if tough is not None:
+        _check_box_kkt(H2, 5 * g, E, e, lower / 2, upper / 2, tough)
 
 
 @pytest.mark.parametrize("r_alpha", [100.0, 1.0])
@@ -164,13 +217,56 @@ def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha):
     np.testing.assert_allclose(ours.U, ref.U, rtol=0, atol=1e-7)
 
 
-def test_bounded_qps_go_to_osqp_and_still_converge():
-    problem = report_problem(pump_max=U_from_pump_rate_ccps(40.0), tf=60.0)
+def test_bounded_controls_by_the_active_set_as_clarabel_solves_them():
+    # alpha within 5 deg at R_alpha = 1: the optimum rides the bound, so the QPs have active bounds
+    recorder = _Recorder()
+    problem = report_problem(r_alpha=1.0, alpha_max=math.radians(5.0))
+    r = solve_pullup(problem, solver=recorder, fly_out=False)
+    assert r.status == "converged"
+    active_seen = 0
+    for data in recorder.qps:
+        ours = CondensedBackend().solve(data)
+        ref = ClarabelBackend().solve(data)
+        assert ours.ok and ref.ok and not ours.fallback, ours.status
+        n_c = data.n_eq
+        box = ours.y[n_c:n_c + data.P.shape[0] - 2 * data.n_virtual]
+        active_seen += int(np.count_nonzero(box[data.l[n_c:n_c + box.size] != data.u[n_c:n_c + box.size]]))
+        # Clarabel, an interior-point method, stops a few 1e-7 inside an active bound; ours lies on
+        # it, and its own optimality conditions are held far tighter below
+        np.testing.assert_allclose(ours.x, ref.x, rtol=0, atol=2e-6 * (1.0 + np.abs(ref.x).max()))
+        np.testing.assert_allclose(ours.y[:n_c], ref.y[:n_c], rtol=0, atol=1e-5 * (1.0 + np.abs(ref.y[:n_c]).max()))
+        stationarity, violation = _kkt_residual(data, ours.x, ours.y)
+        assert stationarity < 1e-8 * (1.0 + np.abs(data.q).max()) and violation < 1e-9
+        signs = _bound_sign_violation(data, ours.x, ours.y)
+        assert signs < 1e-9 * (1.0 + np.abs(data.q).max())
+    assert active_seen > 0
+    backend = CondensedBackend()
+    ours = solve_pullup(problem, solver=backend)
+    assert backend.condensed_solves > 0 and backend.setups == 0 and backend.fallbacks == 0
+    assert abs(ours.cost - r.cost) <= 1e-9 * r.cost
+
+
+def test_an_infeasible_request_is_called_so_as_with_osqp():
+    # a 40 cc/s pump cannot change the net buoyancy in 30 s: the hard QPs have no solution, the
+    # active set declines them, and the elastic QPs decide
+    problem = report_problem(pump_max=U_from_pump_rate_ccps(40.0))
+    backend, osqp = CondensedBackend(), OSQPBackend()
+    r = solve_pullup(problem, solver=backend)
+    ref = solve_pullup(problem, solver=osqp)
+    assert r.status == ref.status == "infeasible"
+    assert r.violation is not None and ref.violation is not None
+    assert abs(r.cost - ref.cost) <= 1e-8 * ref.cost
+
+
+def test_bounds_on_states_go_to_osqp():
+    from glidermpc.glider.rigid_pullup import rigid_body_problem
+
+    problem = rigid_body_problem(N=30, alpha_max=math.radians(6.0))
     backend, osqp = CondensedBackend(), OSQPBackend()
     r = solve_pullup(problem, solver=backend)
     ref = solve_pullup(problem, solver=osqp)
     assert r.status == ref.status == "converged"
-    assert backend.condensed_solves == 0 and backend.setups == osqp.setups        # OSQP took them all
+    assert backend.condensed_solves == 0 and backend.setups >= 1
     assert abs(r.cost - ref.cost) <= 1e-8 * abs(ref.cost)
 
 

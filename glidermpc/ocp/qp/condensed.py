@@ -4,19 +4,21 @@ A shooting transcription's defect rows form a chain: row block k sets the states
 (coefficient -1) from node k's states and the controls. Solving the chain for those states
 leaves a dense QP in the free controls alone,
 
-    minimise 1/2 w' H w + g' w   subject to   E w = e   (the states that are fixed: the target),
+    minimise 1/2 w' H w + g' w   subject to   E w = e  (the fixed states: the target),
+                                              lower <= w <= upper  (the controls' bounds),
 
 with H = Z' P Z on the null space Z of the defects. The chain is solved for every node at once
-by a log-depth scan (:func:`glidermpc.ocp.scan.affine_scan`), H is factorised densely, and the
-defects' multipliers come back from the states' stationarity by the same scan run backwards.
-Nothing here imports scipy, which is the point: a one-shot solve then starts in a fraction of
-the time (the command line's ``pullup`` and ``steady``).
+by a log-depth scan (:class:`glidermpc.ocp.scan.LinearChain`), H is formed by node blocks, and
+the controls' bounds are met by a primal-dual active-set method warm-started from the last QP's
+active set. The defects' multipliers come back from the states' stationarity by the same scan
+run backwards. Nothing here imports scipy, which is the point: a one-shot solve then starts in a
+fraction of the time (the command line's ``pullup`` and ``steady``).
 
 It takes the hard QP of the SCP's subproblem (rows: the defects, then one bound row per
-variable) when its only bounds fix variables; a QP with inequality bounds, with more free
-inputs than :data:`MAX_INPUTS`, or without a chain goes to OSQP, and one it cannot solve (a
-reduced Hessian that is not definite, an inaccurate solution) to Clarabel, counted in
-``fallbacks``.
+variable). A QP with bounds on states, with more free inputs than :data:`MAX_INPUTS`, or without
+a chain goes to OSQP; a hard QP it cannot solve (infeasible: the elastic QP decides, by
+Clarabel) is reported as failed, and any other failure goes to Clarabel, counted in
+``fallbacks``. Every solution is checked against the full QP's optimality conditions.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from glidermpc.ocp.qp.convexity import StageBlocks
 from glidermpc.ocp.qp.csc import coo_of
 from glidermpc.ocp.scan import LinearChain
 
-__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE", "KKT_TOLERANCE"]
+__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE", "ACTIVE_SET_PASSES", "KKT_TOLERANCE"]
 
 #: Most variables the chain does not set (the controls and the first node's states) that the
 #: dense reduced Hessian is built for: it costs O(n_c n_w^2) to form and O(n_w^3) to
@@ -38,6 +40,9 @@ MAX_INPUTS = 400
 #: Pivot, relative to the largest entry, below which the remaining rows of the fixed states'
 #: constraints depend on the others (their values are then checked, not solved for).
 PIVOT_TOLERANCE = 1e-12
+#: Most passes of the active-set method on the inputs' bounds before the QP goes to OSQP (a
+#: warm start from the last QP's active set settles in two or three).
+ACTIVE_SET_PASSES = 30
 #: Largest relative residual of the full QP's optimality conditions (stationarity against the
 #: size of the gradient, the defects against their right-hand side) that a solution may keep.
 KKT_TOLERANCE = 1e-7
@@ -94,10 +99,13 @@ class ChainCondenser:
         self.JI_index = jr[self.free_entry] * independent.size + position[jc[self.free_entry]]
         self.suitable = True
         self._chain_key = self._reduced_key = None
+        #: the inputs' bounds in the last solve (-1 lower, +1 upper, 0 none): the next QP's start
+        self.active = np.zeros(0, np.int8)
 
-    def _chain(self, J_values, fixed):
-        """The chain's transitions L and its solution T (d_dep = T d_independent - (I - L)^-1 r)."""
-        key = (J_values.tobytes(), fixed.tobytes())
+    def _chain(self, J_values, fixed, bounded):
+        """The chain's transitions L and its solution T (d_dep = T d_independent - (I - L)^-1 r),
+        and the elimination of the fixed states (``bounded``: the variables with a finite bound)."""
+        key = (J_values.tobytes(), fixed.tobytes(), bounded.tobytes())
         if key != self._chain_key:
             b, K, nI = self.chain_block, self.links, self.independent.size
             L = np.zeros(K * b * b)
@@ -114,6 +122,8 @@ class ChainCondenser:
             w_of = np.flatnonzero(~fixed[self.independent])
             self.set_dep = np.flatnonzero(fixed[self.dep])
             self.fixed_states = _Elimination(self.T[np.ix_(self.set_dep, w_of)])
+            if self.active.size != w_of.size:
+                self.active = np.zeros(w_of.size, np.int8)
             self._chain_key = key
             self._reduced_key = None
         return self.T
@@ -165,11 +175,12 @@ class ChainCondenser:
         J_values = A_values[self.j_positions]
         lo, hi = l[nc:], u[nc:]
         fixed = lo == hi
+        bounded = ~fixed & (np.isfinite(lo) | np.isfinite(hi))
         if (not np.all(J_values[self.at_dep] == -1.0) or not np.array_equal(l[:nc], u[:nc])
-                or np.any(np.isfinite(lo[~fixed])) or np.any(np.isfinite(hi[~fixed]))):
+                or np.any(bounded[self.dep])):
             return None
         r = u[:nc]
-        T = self._chain(J_values, fixed)
+        T = self._chain(J_values, fixed, bounded)
         H = self._reduced(P_values, fixed)
         if H is None:
             return None, None, "condensed: the reduced Hessian is not positive definite"
@@ -186,10 +197,16 @@ class ChainCondenser:
         g = v0[W] + Tw.T @ v0[D]
         set_dep = self.set_dep
         targets = lo[D[set_dep]] - s[set_dep]
-        try:
-            w, nu = self.fixed_states.solve(H, self._H_E, g, targets)
-        except np.linalg.LinAlgError:
-            return None, None, "condensed: singular reduced system"
+        rows = self.fixed_states.rows
+        solved = _active_set_qp(H, g, Tw[set_dep[rows]], targets[rows], lo[W], hi[W], self.active)
+        if solved is None:
+            # the active set did not settle (or the bounds leave the fixed states unreachable):
+            # OSQP decides, with the whole Hessian definite (a bounded family's test)
+            self.active = np.zeros_like(self.active)
+            return None
+        w, nu_rows, self.active = solved
+        nu = np.zeros(set_dep.size)
+        nu[rows] = nu_rows
         missed = np.abs(Tw[set_dep] @ w - targets).max(initial=0.0) / (1.0 + np.abs(targets).max(initial=0.0))
         if not missed <= KKT_TOLERANCE:
             return None, None, f"condensed: the fixed states cannot be met (hard QP infeasible; off by {missed:.1e})"
@@ -203,13 +220,17 @@ class ChainCondenser:
         h[set_dep] += nu
         lam = self.backward.solve(h.reshape(self.links, self.chain_block)[::-1])[::-1].ravel()
         y_box = -(v + np.bincount(self.j_cols, weights=J_values * lam[self.j_rows], minlength=n))
-        stationarity = np.abs(y_box[W]).max(initial=0.0) / (1.0 + np.abs(v).max())
+        on_bound = self.active
+        wrong_sign = np.maximum(y_box[W] * np.where(on_bound < 0, 1.0, np.where(on_bound > 0, -1.0, 0.0)), 0.0)
+        inactive = on_bound == 0
+        stationarity = max(np.abs(y_box[W][inactive]).max(initial=0.0), wrong_sign.max(initial=0.0)) / \
+            (1.0 + np.abs(v).max())
         defects = np.bincount(self.j_rows, weights=J_values * d[self.j_cols], minlength=nc) - r
         primal = np.abs(defects).max(initial=0.0) / (1.0 + np.abs(r).max(initial=0.0))
         if not (np.isfinite(stationarity) and np.isfinite(primal)) or max(stationarity, primal) > KKT_TOLERANCE:
             return None, None, (f"condensed: inaccurate solution (stationarity {stationarity:.1e}, "
                                 f"defects {primal:.1e})")
-        y_box[W] = 0.0
+        y_box[W[inactive]] = 0.0
         y_box[D] = 0.0
         y_box[D[set_dep]] = nu
         return d, np.concatenate([lam, y_box]), "solved"
@@ -234,9 +255,11 @@ def _symmetric_product(P_values, blocks):
 
 
 class _Elimination:
-    """The inputs w on ``E w = e`` as ``w_B = E_B^-1 (e - E_N w_N)``: basis columns B chosen by
-    Gaussian elimination with complete pivoting, one per independent row of E (rows that the
-    free inputs cannot move, a held actuator's state, say, have no basis column).
+    """The null space of the fixed states' rows ``E w = e``, for the definiteness test.
+
+    Basis columns B are chosen by Gaussian elimination with complete pivoting, one per
+    independent row of E; a row that no input moves (a held actuator's state, say) is left out
+    (``rows`` are the independent ones), and its value is checked after the solve.
 
     Parameters
     ----------
@@ -261,53 +284,96 @@ class _Elimination:
             work[left] -= np.outer(work[left, c] / work[r, c], work[r])
         self.rows, self.basis = np.array(rows, np.int64), np.array(cols, np.int64)
         self.others = np.setdiff1d(np.arange(n), self.basis)
-        self.E_B = E[np.ix_(self.rows, self.basis)]
-        self.X = np.linalg.solve(self.E_B, E[np.ix_(self.rows, self.others)]) if rows else \
-            np.zeros((0, self.others.size))
-        self.m = m
+        E_B = E[np.ix_(self.rows, self.basis)]
+        self.X = np.linalg.solve(E_B, E[np.ix_(self.rows, self.others)]) if rows else np.zeros((0, self.others.size))
 
     def reduce(self, H):
         """H on the null space of E: ``Q' H Q`` with ``Q = [-X; I]`` (rows B, then the others)."""
         B, N, X = self.basis, self.others, self.X
-        H_NB = H[np.ix_(N, B)]
-        XtH_BB = X.T @ H[np.ix_(B, B)]
-        HX = H_NB @ X
-        return H[np.ix_(N, N)] - HX - HX.T + XtH_BB @ X
+        HX = H[np.ix_(N, B)] @ X
+        return H[np.ix_(N, N)] - HX - HX.T + X.T @ H[np.ix_(B, B)] @ X
 
-    def solve(self, H, H_E, g, e):
-        """min 1/2 w'Hw + g'w s.t. E w = e, with ``H_E`` from :meth:`reduce`; returns (w, nu)."""
-        B, N, X = self.basis, self.others, self.X
-        w = np.zeros(g.size)
-        if B.size:
-            w[B] = np.linalg.solve(self.E_B, e[self.rows])
-        grad = H @ w + g
-        w_N = np.linalg.solve(H_E, -(grad[N] - X.T @ grad[B]))
-        w[N] = w_N
-        w[B] -= X @ w_N
-        nu = np.zeros(self.m)
-        if B.size:
-            nu[self.rows] = np.linalg.solve(self.E_B.T, -(H @ w + g)[B])
-        return w, nu
+
+def _active_set_qp(H, g, E, e, lower, upper, active):
+    """min 1/2 w'Hw + g'w s.t. E w = e, lower <= w <= upper, by a primal-dual active-set method.
+
+    Each pass solves the equality QP (its KKT system) with the active inputs on their bounds,
+    then frees those whose multiplier has the wrong sign and binds those beyond a bound. It
+    starts from ``active`` (-1 lower, +1 upper, 0 free: the last QP's, which an SCP's next QP
+    mostly shares) and returns ``(w, nu, active)``, or None when the set did not settle within
+    :data:`ACTIVE_SET_PASSES` or the system was singular.
+    """
+    n, m = g.size, e.size
+    state = np.where(np.isfinite(lower) | np.isfinite(upper), active, 0).astype(np.int8)
+    for _ in range(ACTIVE_SET_PASSES):
+        w = np.where(state < 0, lower, np.where(state > 0, upper, 0.0))
+        free = state == 0
+        bound = ~free
+        nf = int(free.sum())
+        K = np.zeros((nf + m, nf + m))
+        K[:nf, :nf] = H[np.ix_(free, free)]
+        K[:nf, nf:] = E[:, free].T
+        K[nf:, :nf] = E[:, free]
+        rhs = np.concatenate([-g[free] - H[np.ix_(free, bound)] @ w[bound], e - E[:, bound] @ w[bound]])
+        try:
+            sol = np.linalg.solve(K, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        w[free] = sol[:nf]
+        nu = sol[nf:]
+        slope = H @ w + g + E.T @ nu
+        new = np.zeros_like(state)
+        new[(state < 0) & (slope > 0)] = -1
+        new[(state > 0) & (slope < 0)] = 1
+        beyond = np.maximum(lower - w, w - upper)
+        beyond[~free] = 0.0
+        # bind the inputs beyond a bound, the farthest first, while enough stay free to meet the
+        # fixed states: binding all at once can leave too few, and the passes then go round
+        room = max(int(np.count_nonzero(new == 0)) - m, 0)
+        order = np.argsort(-beyond)[:room]
+        order = order[beyond[order] > 0]
+        new[order] = np.where(w[order] < lower[order], -1, 1)
+        if np.array_equal(new, state):
+            if np.any(beyond > 0):
+                return None            # bounds violated that no free input is left to take
+            return w, nu, state
+        state = new
+    return None
 
 
 class ReducedHessianTest:
     """Definiteness of a trust-region QP's Hessian on the null space of its linearised defects.
 
     It is the reduced Hessian's Cholesky test, which :class:`CondensedBackend` then reuses for
-    the solve (the same condenser caches it).
+    the solve (the same condenser caches it). Once one of these QPs has gone elsewhere (OSQP, or
+    Clarabel's elastic QP: ``full_space`` set), it tests the whole Hessian, as they need it.
     """
-
-    null_space = True
 
     def __init__(self, condenser, qp):
         self.condenser, self.qp = condenser, qp
+        self.full_space = False
+        self._full_test = None
+        fixed = qp.z_fixed
+        self._fixed = fixed
+        self._bounded = ~fixed & (np.isfinite(qp.z_lo) | np.isfinite(qp.z_hi))
+
+    @property
+    def null_space(self) -> bool:
+        """True while the test is on the defects' null space (then sigma plays no part)."""
+        return not self.full_space
 
     def positive_definite(self, data) -> bool:
-        """Whether the reduced Hessian of P's values ``data`` (at the QP's current Jacobian) is definite."""
+        """Whether the Hessian with P's values ``data`` (at the QP's current Jacobian) is definite
+        on the defects' null space (or on the whole space, once ``full_space``)."""
+        if self.full_space:
+            if self._full_test is None:
+                from glidermpc.ocp.qp.convexity import convexity_test
+
+                self._full_test = convexity_test(self.qp.P, self.qp.n_z, self.qp.structure.stages)
+            return self._full_test.positive_definite(data)
         c = self.condenser
-        fixed = self.qp.z_fixed
-        c._chain(self.qp.A.data[c.j_positions], fixed)
-        return c._reduced(data, fixed) is not None
+        c._chain(self.qp.A.data[c.j_positions], self._fixed, self._bounded)
+        return c._reduced(data, self._fixed) is not None
 
 
 class CondensedBackend(OSQPBackend):
@@ -324,15 +390,20 @@ class CondensedBackend(OSQPBackend):
     def __init__(self, fallback: bool = True):
         super().__init__(fallback=fallback)
         self._condensers = {}
+        self._tests = {}
         self.condensed_solves = 0
 
     def convexity_test(self, qp):
-        """The null-space test for the trust-region QP ``qp``, or None when this method will not
-        take its QPs (then the full Hessian must be definite, for OSQP)."""
-        if np.any(np.isfinite(qp.z_lo) & ~qp.z_fixed) or np.any(np.isfinite(qp.z_hi) & ~qp.z_fixed):
-            return None
+        """The null-space test for the trust-region QP ``qp``, or None (then the whole Hessian must
+        be definite). Only a family without bounds gets it: with bounds, steps the hard QP cannot
+        take go to Clarabel's elastic QP, which needs the whole Hessian definite."""
         condenser = self._condenser(qp.hard_pattern())
-        return ReducedHessianTest(condenser, qp) if condenser else None
+        bounded = ~qp.z_fixed & (np.isfinite(qp.z_lo) | np.isfinite(qp.z_hi))
+        if not condenser or np.any(bounded):
+            return None
+        test = ReducedHessianTest(condenser, qp)
+        self._tests.setdefault(id(condenser), []).append(test)
+        return test
 
     def _condenser(self, data):
         key = (data.P.shape, data.A.shape, data.n_eq, data.P.nnz, data.A.nnz, data.structure is None)
@@ -350,9 +421,17 @@ class CondensedBackend(OSQPBackend):
             return self._failed(f"condensed refused the QP: {problem}", elastic, t0)
         out = condenser.solve(data.P.data, data.q, data.A.data, data.l, data.u)
         if out is None:
+            # OSQP takes this family from now on, and it needs the whole Hessian definite
+            for test in self._tests.get(id(condenser), []):
+                test.full_space = True
             return super()._solve(data, elastic, warm, t0)
         x, y, status = out
         self.condensed_solves += 1
         if x is None:
+            if elastic is not data:
+                # the hard QP failed: the elastic QP decides, and needs the whole Hessian definite
+                for test in self._tests.get(id(condenser), []):
+                    test.full_space = True
+                return QPSolution(False, None, None, status, 1, time.perf_counter() - t0)
             return self._failed(status, elastic, t0)
         return QPSolution(True, x, y, status, 1, time.perf_counter() - t0)

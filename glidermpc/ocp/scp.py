@@ -265,6 +265,7 @@ class SCPSolver:
         self.cost = QuadraticCost(self.disc)
         self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
+        self.qp.adapt_to(self.backend)
         self._hess_diag = np.flatnonzero(self.disc.hess_rows == self.disc.hess_cols)
         self._hess_diag_var = self.disc.hess_rows[self._hess_diag]
         self.solve_time_s = 0.0

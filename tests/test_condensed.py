@@ -206,8 +206,8 @@ def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha):
     # test on the whole input space would drop the curvature at every iteration (64 iterations)
     previous = kernels.use_compiled(False)
     try:
-        ref = solve_pullup(report_problem(r_alpha=r_alpha), solver="osqp")
-        ours = solve_pullup(report_problem(r_alpha=r_alpha), solver="auto")
+        ref = solve_pullup(report_problem(r_alpha=r_alpha), solver="osqp", fly_out=False)
+        ours = solve_pullup(report_problem(r_alpha=r_alpha), solver="auto", fly_out=False)
     finally:
         kernels.use_compiled(previous)
     assert ours.status == ref.status == "converged"
@@ -220,8 +220,8 @@ def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha):
 def test_bounded_controls_by_the_active_set_as_clarabel_solves_them():
     # alpha within 5 deg at R_alpha = 1: the optimum rides the bound, so the QPs have active bounds
     recorder = _Recorder()
-    problem = report_problem(r_alpha=1.0, alpha_max=math.radians(5.0))
-    r = solve_pullup(problem, solver=recorder, fly_out=False)
+    problem = report_problem(r_alpha=1.0, alpha_max=math.radians(5.0), N=50)
+    r = solve_pullup(problem, solver=recorder, fly_out=False, strategy="dive-then-climb")
     assert r.status == "converged"
     active_seen = 0
     for data in recorder.qps:
@@ -241,7 +241,7 @@ def test_bounded_controls_by_the_active_set_as_clarabel_solves_them():
         assert signs < 1e-9 * (1.0 + np.abs(data.q).max())
     assert active_seen > 0
     backend = CondensedBackend()
-    ours = solve_pullup(problem, solver=backend)
+    ours = solve_pullup(problem, solver=backend, fly_out=False, strategy="dive-then-climb")
     assert backend.condensed_solves > 0 and backend.setups == 0 and backend.fallbacks == 0
     assert abs(ours.cost - r.cost) <= 1e-9 * r.cost
 
@@ -249,10 +249,10 @@ def test_bounded_controls_by_the_active_set_as_clarabel_solves_them():
 def test_an_infeasible_request_is_called_so_as_with_osqp():
     # a 40 cc/s pump cannot change the net buoyancy in 30 s: the hard QPs have no solution, the
     # active set declines them, and the elastic QPs decide
-    problem = report_problem(pump_max=U_from_pump_rate_ccps(40.0))
+    problem = report_problem(pump_max=U_from_pump_rate_ccps(40.0), N=40)
     backend, osqp = CondensedBackend(), OSQPBackend()
-    r = solve_pullup(problem, solver=backend)
-    ref = solve_pullup(problem, solver=osqp)
+    r = solve_pullup(problem, solver=backend, fly_out=False, strategy="dive-then-climb")
+    ref = solve_pullup(problem, solver=osqp, fly_out=False, strategy="dive-then-climb")
     assert r.status == ref.status == "infeasible"
     assert r.violation is not None and ref.violation is not None
     assert abs(r.cost - ref.cost) <= 1e-8 * ref.cost
@@ -263,8 +263,8 @@ def test_bounds_on_states_go_to_osqp():
 
     problem = rigid_body_problem(N=30, alpha_max=math.radians(6.0))
     backend, osqp = CondensedBackend(), OSQPBackend()
-    r = solve_pullup(problem, solver=backend)
-    ref = solve_pullup(problem, solver=osqp)
+    r = solve_pullup(problem, solver=backend, fly_out=False)
+    ref = solve_pullup(problem, solver=osqp, fly_out=False)
     assert r.status == ref.status == "converged"
     assert backend.condensed_solves == 0 and backend.setups >= 1
     assert abs(r.cost - ref.cost) <= 1e-8 * abs(ref.cost)

@@ -233,9 +233,10 @@ def main(argv=None) -> int:
         check_outputs(parser, args)
         if not _one_shot(args):
             return _run(args)
-        # its QPs are small and dense: OpenBLAS's second thread only spins, and on a busy machine
-        # loses its core (a solve then takes seconds); numpy reads this when it loads, just below
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        if "numpy" not in sys.modules:
+            # its QPs are small and dense: OpenBLAS's second thread only spins, and on a busy
+            # machine loses its core (a solve then takes seconds); numpy reads this as it loads
+            os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         from glidermpc.ocp.kernels import use_compiled
 
         previous = use_compiled(False)

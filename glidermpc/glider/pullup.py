@@ -26,7 +26,7 @@ from glidermpc.ocp.status import Status
 
 __all__ = ["report_problem", "solve_pullup", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
            "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC", "RIGID_SCP_DEFAULTS", "default_settings",
-           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "branches", "MAX_TF", "BC_RANGES", "Attempt",
+           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
            "MULTISTART_TRIAL_ITERATIONS", "PULLUP_EDGES", "PullupEdges"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
@@ -73,6 +73,18 @@ LONG_TF = {"PointMassModel": 60.0, "RigidBodyModel": 90.0}
 #: with the pump held converges in 6 iterations (at 60 s it took 12 on the coarse grid, and the
 #: walk to 300 s one step more: 2.4 s against 0.7 s).
 ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
+
+#: With a bounded actuator rate continuation starts no earlier than this multiple of
+#: :func:`rate_limit_time` [-]: below the bound the anchor is infeasible (a 20 cc/s pump needs
+#: 61.5 s, past the point mass's 40 s), and just above it the shaped start converges (20 cc/s:
+#: 37-42 iterations at 65-68 s). 1.1 keeps a 40 cc/s pump's anchor at 40 s (its bound 30.8 s).
+ANCHOR_RATE_FACTOR = 1.1
+
+
+def anchor_tf(problem) -> float:
+    """The tf [s] continuation starts from for ``problem``: :data:`ANCHOR_TF` of its model, or
+    :data:`ANCHOR_RATE_FACTOR` times its rate-limit bound when that is later."""
+    return max(ANCHOR_TF[type(problem.model).__name__], ANCHOR_RATE_FACTOR * rate_limit_time(problem))
 
 #: Iterations each start of the default strategy gets in its first round [-] (a strategy of one
 #: start runs it to the end). When none converges within them, the starts go on in the same
@@ -509,11 +521,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
 
     def continuation_start(budget, pause=None):
         """Solve at the anchor tf (coarse grid), then walk tf to the problem's."""
-        anchor_tf = ANCHOR_TF[kind]
-        if abs(math.log(problem.tf / anchor_tf)) < 1e-9:
+        anchor = anchor_tf(problem)
+        if abs(math.log(problem.tf / anchor)) < 1e-9:
             raise RuntimeError("continuation needs a tf other than the anchor's")
         d = cont.CONTINUATION_DEFAULTS
-        anchor_problem = cont.problem_at_tf(problem, anchor_tf, N=d["N"])
+        anchor_problem = cont.problem_at_tf(problem, anchor, N=d["N"])
         tr = MultipleShooting(max_substep=d["max_substep"][kind])
         anchor_disc = tr.discretize(anchor_problem)
         tried = []
@@ -527,11 +539,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             if sa.status is Status.CONVERGED:
                 break
         else:
-            raise RuntimeError(f"the anchor at tf = {anchor_tf:g} s did not converge ({'; '.join(tried)})")
+            raise RuntimeError(f"the anchor at tf = {anchor:g} s did not converge ({'; '.join(tried)})")
         steps_run = lambda p_, tr_, g_: run(p_, tr_, tr_.discretize(p_), g_(tr_.discretize(p_)), d["max_iterations"])  # noqa: E731
         final = lambda g_: run(problem, transcription, disc, g_(disc), budget, pause)  # noqa: E731
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress)
-        steps.insert(0, {"tf": anchor_tf, "N": anchor_problem.N, "status": sa.status.value,
+        steps.insert(0, {"tf": anchor, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
                          "start": first, **({"tried": tried} if len(tried) > 1 else {})})
         if s is None:

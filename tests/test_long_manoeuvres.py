@@ -158,3 +158,30 @@ def test_transfer_without_a_bound_on_it_stretches_evenly():
     assert np.allclose(X[1:-1], r.X[1:-1], rtol=0, atol=1e-12)       # the same fractions of tf
     assert np.allclose(U[:, 1], r.U[:, 1] / 2, rtol=0, atol=1e-15)   # the pump's rate halves
     assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.4384360), (20.0, 62.2, 3.7237479), (10.0, 150.0, 1.6228176)])
+def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
+    # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
+    # just above the bound, where the shaped start converges; measured costs
+    from glidermpc.glider.pullup import ANCHOR_RATE_FACTOR, rate_limit_time
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+
+    p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(ccps))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.cost == pytest.approx(cost, rel=1e-6)
+    steps = r.attempts[0].steps
+    assert steps[0]["tf"] == pytest.approx(ANCHOR_RATE_FACTOR * rate_limit_time(p))
+    assert all(s["status"] == "converged" for s in steps)
+
+
+@pytest.mark.slow
+def test_slow_pump_default_is_no_worse_than_multistart():
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+
+    p = report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0))
+    r = solve_pullup(p, fly_out=False)
+    best = solve_pullup(p, strategy="multistart", fly_out=False)
+    assert r.status == "converged" and best.status == "converged"
+    assert r.cost <= best.cost * (1 + 1e-6)

@@ -76,9 +76,11 @@ ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
 
 #: With a bounded actuator rate continuation starts no earlier than this multiple of
 #: :func:`rate_limit_time` [-]: below the bound the anchor is infeasible (a 20 cc/s pump needs
-#: 61.5 s, past the point mass's 40 s), and just above it the shaped start converges (20 cc/s:
-#: 37-42 iterations at 65-68 s). 1.1 keeps a 40 cc/s pump's anchor at 40 s (its bound 30.8 s).
-ANCHOR_RATE_FACTOR = 1.1
+#: 61.5 s, past the point mass's 40 s). Just above it the pump runs near flat out and the shaped
+#: start converges (coarse grid: 10 cc/s 63 iterations, 20 cc/s 31, 30 cc/s 11); at 1.1 times
+#: the bound a 10 cc/s pump's shaped starts did not (only the held-pump start did, in 103).
+#: A 40 cc/s pump's anchor stays at 40 s (its bound 30.8 s).
+ANCHOR_RATE_FACTOR = 1.025
 
 
 def anchor_tf(problem) -> float:

@@ -4,8 +4,9 @@
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
-is 30.77 s, with 20 cc/s 61.54 s: continuation then anchors just above that bound). Prints the status, cost, wall time, the strategy and each start's iterations (a
-continuation's: every step's, anchor first), and the fly-out's largest terminal error.
+is 30.77 s, with 20 cc/s 61.54 s: continuation then anchors just above that bound). Prints
+the status, cost, wall time, the strategy and each start's iterations (a continuation's: every
+step's, anchor first), and the fly-out's largest terminal error.
 """
 import argparse
 import os

@@ -293,8 +293,8 @@ class Result:
             from glidermpc.ocp.parallel_flyout import fly_intervals
 
             method = "dopri5 (all intervals at once, chained by Newton)"
-            guess = np.concatenate([self.X, np.zeros((self.X.shape[0], flyer.n_x - n))], axis=1)
-            flown = fly_intervals(flyer, self.t, np.asarray(self.U, float), foh, x0, guess, rtol, FLYOUT_ATOL)
+            flown = fly_intervals(flyer, self.t, np.asarray(self.U, float), foh, x0, self._seed(flyer), rtol,
+                                  FLYOUT_ATOL)
         if flown is None:
             method = "dop853 (scipy solve_ivp, interval by interval)"
             flown = fly_out(flyer, self.t, x0, _interval_controls(self), rtol=rtol, atol=FLYOUT_ATOL)
@@ -312,6 +312,25 @@ class Result:
             "max_node_error": {n: float(np.abs(X[:, i] - self.X[:, i]).max()) for i, n in enumerate(names)},
         }
         return self.flyout
+
+    def _seed(self, flyer):
+        """The fly-out's first guess at the nodes: the transcription's states, and the appended
+        ones (range, depth) by the trapezoid rule on their rates there. From zeros, the first
+        pass only finds where they are and a third pass confirms the second."""
+        n = self.model.n_x
+        seed = np.concatenate([self.X, np.zeros((self.X.shape[0], flyer.n_x - n))], axis=1)
+        if flyer.n_x == n:
+            return seed
+        K = self.X.shape[0]
+        U = np.asarray(self.U, float)
+        U_nodes = U if U.shape[0] == K else np.vstack([U, U[-1:]])
+        with np.errstate(all="ignore"):
+            rates = flyer.evaluate(seed, U_nodes, jacobians=False)[0][:, n:]
+        if not np.all(np.isfinite(rates)):
+            return seed
+        h = np.diff(self.t)[:, None]
+        seed[1:, n:] = np.cumsum(0.5 * h * (rates[1:] + rates[:-1]), axis=0)
+        return seed
 
     # -- export --------------------------------------------------------------------
     def to_dict(self) -> dict:

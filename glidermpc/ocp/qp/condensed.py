@@ -283,7 +283,9 @@ class _Elimination:
             left[r] = False
             work[left] -= np.outer(work[left, c] / work[r, c], work[r])
         self.rows, self.basis = np.array(rows, np.int64), np.array(cols, np.int64)
-        self.others = np.setdiff1d(np.arange(n), self.basis)
+        others = np.ones(n, bool)
+        others[self.basis] = False
+        self.others = np.flatnonzero(others)
         E_B = E[np.ix_(self.rows, self.basis)]
         self.X = np.linalg.solve(E_B, E[np.ix_(self.rows, self.others)]) if rows else np.zeros((0, self.others.size))
 

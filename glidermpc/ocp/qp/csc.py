@@ -39,8 +39,15 @@ class CSCMatrix:
         rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
         values = np.broadcast_to(np.asarray(values, float), rows.shape)
         keys = cols * shape[0] + rows
-        unique, inverse = np.unique(keys, return_inverse=True)
-        data = np.bincount(inverse, weights=values, minlength=unique.size)
+        # sorted and merged by hand: np.unique's first call imports numpy.ma (tens of ms)
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        first = np.ones(sorted_keys.size, bool)
+        first[1:] = sorted_keys[1:] != sorted_keys[:-1]
+        unique = sorted_keys[first]
+        group = np.empty(keys.size, np.int64)
+        group[order] = np.cumsum(first) - 1
+        data = np.bincount(group, weights=values, minlength=unique.size)
         indptr = np.searchsorted(unique // shape[0], np.arange(shape[1] + 1)).astype(np.int64)
         return cls(data, unique % shape[0], indptr, shape)
 

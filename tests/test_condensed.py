@@ -276,3 +276,20 @@ def test_the_one_shot_pullup_runs_without_scipy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "0 []", out.stdout
+
+
+def test_an_unreachable_fixed_state_is_retried_convexified_whole():
+    # the pump held, yet the net buoyancy asked to change: no step meets the final Wt; the family's
+    # QPs were convex only on the defects' null space, so one step is retried (a QP failure,
+    # counted) and the elastic QPs then get the whole Hessian convex
+    previous = kernels.use_compiled(False)
+    try:
+        problem = report_problem(N=40).replace(fixed_controls={1: 0.0})
+        backend = CondensedBackend()
+        r = solve_pullup(problem, solver=backend, strategy="dive-then-climb", fly_out=False)
+        ref = solve_pullup(problem, solver=OSQPBackend(), strategy="dive-then-climb", fly_out=False)
+    finally:
+        kernels.use_compiled(previous)
+    assert r.status == ref.status == "infeasible"
+    assert r.counters["qp_failures"] == 1 and backend.elastic_solves > 0 and backend.fallbacks == 0
+    assert abs(r.cost - ref.cost) <= 1e-9 * ref.cost

@@ -407,6 +407,19 @@ class CondensedBackend(OSQPBackend):
         self._tests.setdefault(id(condenser), []).append(test)
         return test
 
+    def _elastic(self, data) -> QPSolution:
+        """Clarabel's elastic QP, unless this QP's Hessian was only tested on the defects' null
+        space: then the step fails (the SCP retries with a smaller radius), and the family's
+        next QPs are convexified whole, as Clarabel needs them."""
+        condenser = self._condenser(self._hard_view(data)[1])
+        tests = self._tests.get(id(condenser), []) if condenser else []
+        if any(not t.full_space for t in tests):
+            for test in tests:
+                test.full_space = True
+            return QPSolution(False, None, None, "condensed: the elastic QP's Hessian was tested only on the "
+                              "defects' null space; retried convexified whole", 0, 0.0)
+        return super()._elastic(data)
+
     def _condenser(self, data):
         key = (data.P.shape, data.A.shape, data.n_eq, data.P.nnz, data.A.nnz, data.structure is None)
         if key not in self._condensers:
@@ -432,8 +445,6 @@ class CondensedBackend(OSQPBackend):
         if x is None:
             if elastic is not data:
                 # the hard QP failed: the elastic QP decides, and needs the whole Hessian definite
-                for test in self._tests.get(id(condenser), []):
-                    test.full_space = True
                 return QPSolution(False, None, None, status, 1, time.perf_counter() - t0)
             return self._failed(status, elastic, t0)
         return QPSolution(True, x, y, status, 1, time.perf_counter() - t0)

@@ -31,7 +31,8 @@ from glidermpc.ocp.qp.convexity import StageBlocks
 from glidermpc.ocp.qp.csc import coo_of
 from glidermpc.ocp.scan import LinearChain
 
-__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE", "ACTIVE_SET_PASSES", "KKT_TOLERANCE"]
+__all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE",
+           "ACTIVE_SET_PASSES", "KKT_TOLERANCE"]
 
 #: Most variables the chain does not set (the controls and the first node's states) that the
 #: dense reduced Hessian is built for: it costs O(n_c n_w^2) to form and O(n_w^3) to
@@ -102,10 +103,10 @@ class ChainCondenser:
         #: the inputs' bounds in the last solve (-1 lower, +1 upper, 0 none): the next QP's start
         self.active = np.zeros(0, np.int8)
 
-    def _chain(self, J_values, fixed, bounded):
+    def _chain(self, J_values, fixed):
         """The chain's transitions L and its solution T (d_dep = T d_independent - (I - L)^-1 r),
-        and the elimination of the fixed states (``bounded``: the variables with a finite bound)."""
-        key = (J_values.tobytes(), fixed.tobytes(), bounded.tobytes())
+        and the elimination of the fixed states."""
+        key = (J_values.tobytes(), fixed.tobytes())
         if key != self._chain_key:
             b, K, nI = self.chain_block, self.links, self.independent.size
             L = np.zeros(K * b * b)
@@ -180,7 +181,7 @@ class ChainCondenser:
                 or np.any(bounded[self.dep])):
             return None
         r = u[:nc]
-        T = self._chain(J_values, fixed, bounded)
+        T = self._chain(J_values, fixed)
         H = self._reduced(P_values, fixed)
         if H is None:
             return None, None, "condensed: the reduced Hessian is not positive definite"
@@ -355,9 +356,7 @@ class ReducedHessianTest:
         self.condenser, self.qp = condenser, qp
         self.full_space = False
         self._full_test = None
-        fixed = qp.z_fixed
-        self._fixed = fixed
-        self._bounded = ~fixed & (np.isfinite(qp.z_lo) | np.isfinite(qp.z_hi))
+        self._fixed = qp.z_fixed
 
     @property
     def null_space(self) -> bool:
@@ -374,7 +373,7 @@ class ReducedHessianTest:
                 self._full_test = convexity_test(self.qp.P, self.qp.n_z, self.qp.structure.stages)
             return self._full_test.positive_definite(data)
         c = self.condenser
-        c._chain(self.qp.A.data[c.j_positions], self._fixed, self._bounded)
+        c._chain(self.qp.A.data[c.j_positions], self._fixed)
         return c._reduced(data, self._fixed) is not None
 
 

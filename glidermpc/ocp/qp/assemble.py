@@ -79,6 +79,11 @@ class QPData:
     n_virtual: int = 0
     structure: "TrajectoryStructure | None" = None
 
+    def family(self) -> tuple:
+        """A key shared by the QPs of one pattern (sizes, row split, entry counts, and whether a
+        transcription described it): what a backend sets up once per family."""
+        return (self.P.shape, self.A.shape, self.n_eq, self.n_virtual, self.P.nnz, self.A.nnz, self.structure is None)
+
 
 @dataclass(frozen=True)
 class TrajectoryStructure:

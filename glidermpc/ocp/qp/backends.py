@@ -126,10 +126,10 @@ class OSQPBackend:
         if problem:
             return self._failed(f"osqp refused the QP: {problem}", elastic, t0)
         try:
-            if self._solver is not None and self._shape != (data.P.shape, data.A.shape, data.P.nnz, data.A.nnz):
+            if self._solver is not None and self._family != data.family():
                 self._solver = None              # another problem's QP (a continuation's next grid)
             if self._solver is None:
-                self._shape = (data.P.shape, data.A.shape, data.P.nnz, data.A.nnz)
+                self._family = data.family()
                 self._solver = osqp.OSQP()
                 self._solver.setup(as_scipy(data.P), data.q, as_scipy(data.A), l, u, **self.settings)
                 self._n_setups += 1
@@ -172,9 +172,8 @@ class OSQPBackend:
         """The hard QP: the first n_z columns of P and A (contiguous in CSC), the defect and z rows."""
         nc = data.n_eq
         nz = data.P.shape[0] - 2 * data.n_virtual
-        family = (data.P.shape, data.A.shape, data.P.nnz, data.A.nnz)
-        if self._hard is None or self._hard_family != family:
-            self._hard_family = family
+        if self._hard is None or self._hard_family != data.family():
+            self._hard_family = data.family()
             P = _leading(data.P, nz, nz)
             A = _leading(data.A, nc + nz, nz)
             if P.nnz != data.P.indptr[nz] or A.nnz != data.A.indptr[nz]:

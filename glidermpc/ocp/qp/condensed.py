@@ -420,7 +420,7 @@ class CondensedBackend(OSQPBackend):
         return super()._elastic(data)
 
     def _condenser(self, data):
-        key = (data.P.shape, data.A.shape, data.n_eq, data.P.nnz, data.A.nnz, data.structure is None)
+        key = data.family()
         if key not in self._condensers:
             condenser = ChainCondenser(data)
             self._condensers[key] = condenser if condenser.suitable else False

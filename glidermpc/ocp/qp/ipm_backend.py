@@ -53,7 +53,7 @@ class BandedIPMBackend(OSQPBackend):
         from glidermpc.ocp.kernels import numba_available
         from glidermpc.ocp.qp.banded_ipm import BandedKKT
 
-        key = (data.P.shape, data.A.shape, data.n_eq, data.P.nnz, data.A.nnz)
+        key = data.family()
         if key in self._patterns:
             return self._patterns[key]
         found = False

@@ -102,6 +102,8 @@ class ChainCondenser:
         self._chain_key = self._reduced_key = None
         #: the inputs' bounds in the last solve (-1 lower, +1 upper, 0 none): the next QP's start
         self.active = np.zeros(0, np.int8)
+        #: the null-space convexity tests of the trust-region QPs this family serves
+        self.tests = []
 
     def _chain(self, J_values, fixed):
         """The chain's transitions L and its solution T (d_dep = T d_independent - (I - L)^-1 r),
@@ -131,7 +133,8 @@ class ChainCondenser:
 
     def _reduced(self, P_values, fixed):
         """The Hessian H = Z' P Z on the free inputs, or None when it is not definite on the fixed
-        states' null space (the test is H_E's Cholesky factorisation, H_E cached)."""
+        states' null space (the test is H_E's Cholesky factorisation, H_E cached, and P's node
+        blocks kept for the solve)."""
         key = (P_values.tobytes(), self._chain_key)
         if key == self._reduced_key:
             return self._H
@@ -143,11 +146,8 @@ class ChainCondenser:
         Z[blocks.flat[ind[w_of]], np.arange(w_of.size)] = 1.0
         Z[blocks.flat[self.dep]] = Tw
         Z = Z.reshape(S, bs, w_of.size)
-        D, C = blocks.blocks(P_values)
-        PZ = D @ Z
-        PZ[:-1] += C @ Z[1:]
-        PZ[1:] += C.transpose(0, 2, 1) @ Z[:-1]
-        PZ = PZ.reshape(S * bs, w_of.size)
+        self._P_blocks = blocks.blocks(P_values)
+        PZ = blocks.multiply(*self._P_blocks, Z).reshape(S * bs, w_of.size)
         H = PZ[blocks.flat[ind[w_of]]] + Tw.T @ PZ[blocks.flat[self.dep]]
         self._H_E = self.fixed_states.reduce(H)
         try:
@@ -156,6 +156,14 @@ class ChainCondenser:
             H = None
         self._H, self._reduced_key = H, key
         return H
+
+    def _times_P(self, x):
+        """``P x`` for the symmetric P of the last :meth:`_reduced`, by its node blocks."""
+        blocks = self.blocks
+        X = np.zeros(blocks.n_stages * blocks.block)
+        X[blocks.flat] = x
+        Y = blocks.multiply(*self._P_blocks, X.reshape(blocks.n_stages, blocks.block, 1))
+        return Y.reshape(-1)[blocks.flat]
 
     def solve(self, P_values, q, A_values, l, u):
         """The hard QP's solution as ``(x, y, status)`` (``x`` None on failure).
@@ -190,11 +198,10 @@ class ChainCondenser:
         W, F = ind[w_of], ind[f_of]
         Tw = T[:, w_of]
         s = T[:, f_of] @ lo[F] + self.forward.solve(-r.reshape(self.links, self.chain_block)).ravel()
-        P_full = _symmetric_product(P_values, self.blocks)
         d0 = np.zeros(n)
         d0[F] = lo[F]
         d0[D] = s
-        v0 = P_full(d0) + q
+        v0 = self._times_P(d0) + q
         g = v0[W] + Tw.T @ v0[D]
         set_dep = self.set_dep
         targets = lo[D[set_dep]] - s[set_dep]
@@ -216,14 +223,14 @@ class ChainCondenser:
         d[D] = Tw @ w + s
         # the defects' multipliers from the stationarity of the states they set: lam_k = h_k +
         # L_{k+1}' lam_{k+1}, the chain run backwards
-        v = P_full(d) + q
+        v = self._times_P(d) + q
         h = v[D].copy()
         h[set_dep] += nu
         lam = self.backward.solve(h.reshape(self.links, self.chain_block)[::-1])[::-1].ravel()
         y_box = -(v + np.bincount(self.j_cols, weights=J_values * lam[self.j_rows], minlength=n))
-        on_bound = self.active
-        wrong_sign = np.maximum(y_box[W] * np.where(on_bound < 0, 1.0, np.where(on_bound > 0, -1.0, 0.0)), 0.0)
-        inactive = on_bound == 0
+        # a lower bound's multiplier is <= 0, an upper one's >= 0 (active is -1, +1 or 0)
+        wrong_sign = np.maximum(-self.active * y_box[W], 0.0)
+        inactive = self.active == 0
         stationarity = max(np.abs(y_box[W][inactive]).max(initial=0.0), wrong_sign.max(initial=0.0)) / \
             (1.0 + np.abs(v).max())
         defects = np.bincount(self.j_rows, weights=J_values * d[self.j_cols], minlength=nc) - r
@@ -235,24 +242,6 @@ class ChainCondenser:
         y_box[D] = 0.0
         y_box[D[set_dep]] = nu
         return d, np.concatenate([lam, y_box]), "solved"
-
-
-def _symmetric_product(P_values, blocks):
-    """``x -> P x`` for the symmetric P whose upper triangle has ``P_values``, by node blocks."""
-    D, C = blocks.blocks(P_values)
-    S, b = blocks.n_stages, blocks.block
-    flat = blocks.flat
-
-    def product(x):
-        X = np.zeros(S * b)
-        X[flat] = x
-        X = X.reshape(S, b, 1)
-        Y = D @ X
-        Y[:-1] += C @ X[1:]
-        Y[1:] += C.transpose(0, 2, 1) @ X[:-1]
-        return Y.reshape(S * b)[flat]
-
-    return product
 
 
 class _Elimination:
@@ -391,7 +380,6 @@ class CondensedBackend(OSQPBackend):
     def __init__(self, fallback: bool = True):
         super().__init__(fallback=fallback)
         self._condensers = {}
-        self._tests = {}
         self.condensed_solves = 0
 
     def convexity_test(self, qp):
@@ -403,7 +391,7 @@ class CondensedBackend(OSQPBackend):
         if not condenser or np.any(bounded):
             return None
         test = ReducedHessianTest(condenser, qp)
-        self._tests.setdefault(id(condenser), []).append(test)
+        condenser.tests.append(test)
         return test
 
     def _elastic(self, data) -> QPSolution:
@@ -411,7 +399,7 @@ class CondensedBackend(OSQPBackend):
         space: then the step fails (the SCP retries with a smaller radius), and the family's
         next QPs are convexified whole, as Clarabel needs them."""
         condenser = self._condenser(self._hard_view(data)[1])
-        tests = self._tests.get(id(condenser), []) if condenser else []
+        tests = condenser.tests if condenser else []
         if any(not t.full_space for t in tests):
             for test in tests:
                 test.full_space = True
@@ -436,7 +424,7 @@ class CondensedBackend(OSQPBackend):
         out = condenser.solve(data.P.data, data.q, data.A.data, data.l, data.u)
         if out is None:
             # OSQP takes this family from now on, and it needs the whole Hessian definite
-            for test in self._tests.get(id(condenser), []):
+            for test in condenser.tests:
                 test.full_space = True
             return super()._solve(data, elastic, warm, t0)
         x, y, status = out

@@ -106,6 +106,14 @@ class StageBlocks:
         D[:, np.arange(b), np.arange(b)] += self._padding
         return D, C.reshape(S, b, b)[:S - 1]
 
+    @staticmethod
+    def multiply(D, C, X):
+        """``M X`` for the symmetric block-tridiagonal M of ``(D, C)``; X is (nodes, b, m)."""
+        Y = D @ X
+        Y[:-1] += C @ X[1:]
+        Y[1:] += C.transpose(0, 2, 1) @ X[:-1]
+        return Y
+
 
 class StageCholesky:
     """Definiteness of a block-tridiagonal matrix over nodes by block cyclic reduction.

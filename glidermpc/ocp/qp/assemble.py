@@ -84,6 +84,20 @@ class QPData:
         transcription described it): what a backend sets up once per family."""
         return (self.P.shape, self.A.shape, self.n_eq, self.n_virtual, self.P.nnz, self.A.nnz, self.structure is None)
 
+    def equality_entries(self):
+        """A's entries ``(rows, cols, positions)`` in its equality rows, when the rows after
+        those bound one variable each, in order, with coefficient 1 (the trust-region QP's
+        ``[J; I]``); else None."""
+        n = self.P.shape[0]
+        if self.A.shape[0] != self.n_eq + n:
+            return None
+        rows, cols, values = coo_of(self.A)
+        box = rows >= self.n_eq
+        if not (np.count_nonzero(box) == n and np.array_equal(rows[box] - self.n_eq, cols[box])
+                and np.all(values[box] == 1.0)):
+            return None
+        return rows[~box], cols[~box], np.flatnonzero(~box)
+
 
 @dataclass(frozen=True)
 class TrajectoryStructure:

@@ -28,7 +28,6 @@ import numpy as np
 
 from glidermpc.ocp.qp.backends import OSQPBackend, QPSolution, _data_problem
 from glidermpc.ocp.qp.convexity import StageBlocks
-from glidermpc.ocp.qp.csc import coo_of
 from glidermpc.ocp.scan import LinearChain
 
 __all__ = ["CondensedBackend", "ChainCondenser", "ReducedHessianTest", "MAX_INPUTS", "PIVOT_TOLERANCE",
@@ -63,17 +62,14 @@ class ChainCondenser:
         self.suitable = False
         nc, n = data.n_eq, data.P.shape[0]
         st = data.structure
-        if st is None or st.chain is None or data.n_virtual or data.A.shape != (nc + n, n):
+        if st is None or st.chain is None or data.n_virtual:
             return
         b = int(st.chain_block)
-        if b <= 0 or nc % b or st.stages.size != n:
+        equalities = data.equality_entries()
+        if b <= 0 or nc % b or st.stages.size != n or equalities is None:
             return
-        rows, cols, values = coo_of(data.A)
-        box = rows >= nc
-        if not (np.count_nonzero(box) == n and np.array_equal(rows[box] - nc, cols[box]) and np.all(values[box] == 1.0)):
-            return
+        jr, jc, j_positions = equalities
         dep = np.asarray(st.chain, np.int64)
-        jr, jc = rows[~box], cols[~box]
         is_dep = np.zeros(n, bool)
         is_dep[dep] = True
         link_of = np.full(n, -1, np.int64)
@@ -94,7 +90,7 @@ class ChainCondenser:
         position[independent] = np.arange(independent.size)
         self.n, self.n_c, self.chain_block, self.links = n, nc, b, nc // b
         self.dep, self.independent = dep, independent
-        self.j_positions, self.j_rows, self.j_cols = np.flatnonzero(~box), jr, jc
+        self.j_positions, self.j_rows, self.j_cols = j_positions, jr, jc
         self.at_dep, self.prior, self.free_entry = at_dep, prior, ~is_dep[jc]
         self.L_index = jr[prior] * b + slot_of[jc[prior]]
         self.JI_index = jr[self.free_entry] * independent.size + position[jc[self.free_entry]]

@@ -57,19 +57,13 @@ class BandedIPMBackend(OSQPBackend):
         if key in self._patterns:
             return self._patterns[key]
         found = False
-        A, P, nc = data.A, data.P, data.n_eq
-        n = P.shape[0]
-        if numba_available() and A.shape[0] == nc + n:
-            cols = np.repeat(np.arange(n), np.diff(A.indptr))
-            rows = A.indices
-            box = rows >= nc
-            identity = (np.array_equal(rows[box] - nc, cols[box]) and np.count_nonzero(box) == n
-                        and np.all(A.data[box] == 1.0))
-            if identity:
-                Pc = P.tocoo()
-                kkt = BandedKKT.for_pattern(n, nc, Pc.row, Pc.col, rows[~box], cols[~box])
-                if kkt.suitable:
-                    found = (kkt, ~box)
+        equalities = data.equality_entries() if numba_available() else None
+        if equalities is not None:
+            j_rows, j_cols, j_positions = equalities
+            Pc = data.P.tocoo()
+            kkt = BandedKKT.for_pattern(data.P.shape[0], data.n_eq, Pc.row, Pc.col, j_rows, j_cols)
+            if kkt.suitable:
+                found = (kkt, j_positions)
         self._patterns[key] = found
         return found
 

@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from _args import count
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -198,9 +200,9 @@ def campaign_part(args, out):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="slocum-shallow")
-    ap.add_argument("--flights", type=int, default=10, help="flights per controller (seeds 1..K)")
+    ap.add_argument("--flights", type=count(), default=10, help="flights per controller (seeds 1..K)")
     ap.add_argument("--campaign-seeds", type=int, default=200, help="seeds of the timed campaign (> 2)")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=count(), default=2)
     ap.add_argument("--no-campaign", action="store_true", help="skip the campaign part")
     ap.add_argument("--numpy-plant", action="store_true", help="also fly with the numpy truth integration")
     ap.add_argument("--profile", choices=("mpc", "open-loop"), help="cProfile five flights of this controller")

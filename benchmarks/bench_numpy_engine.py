@@ -20,6 +20,8 @@ from glidermpc.glider.units import U_from_pump_rate_ccps
 from glidermpc.ocp import kernels
 from glidermpc.ocp.qp.condensed import CondensedBackend
 
+from _args import count
+
 CASES = {
     "report (tf 30 s, N 100)": lambda: report_problem(),
     "tf 60 s": lambda: report_problem(tf=60.0),
@@ -32,7 +34,7 @@ CASES = {
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5, help="timed solves per case and method")
+    ap.add_argument("--repeats", type=count(), default=5, help="timed solves per case and method")
     args = ap.parse_args()
     kernels.use_compiled(False)
     solve_pullup(report_problem(), solver="condensed")

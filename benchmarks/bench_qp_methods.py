@@ -15,6 +15,8 @@ import numpy as np
 
 from glidermpc import report_problem, rigid_body_problem, solve_pullup
 
+from _args import count
+
 CASES = {
     "report (tf 30 s, N 100)": lambda: report_problem(),
     "tf 60 s": lambda: report_problem(tf=60.0),
@@ -28,7 +30,7 @@ CASES = {
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3, help="timed solves per case and method")
+    ap.add_argument("--repeats", type=count(), default=3, help="timed solves per case and method")
     args = ap.parse_args()
     solve_pullup(report_problem(), solver="ipm")
     solve_pullup(report_problem(), solver="osqp")

@@ -13,6 +13,8 @@ import subprocess
 import sys
 import time
 
+from _args import count
+
 COMMANDS = {
     "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
     "python -c 'import glidermpc'": [sys.executable, "-c", "import glidermpc"],
@@ -23,7 +25,7 @@ COMMANDS = {
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=15, help="runs of each command")
+    ap.add_argument("--runs", type=count(), default=15, help="runs of each command")
     args = ap.parse_args()
     times = {name: [] for name in COMMANDS}
     load = os.getloadavg()[0]

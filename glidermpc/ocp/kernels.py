@@ -17,6 +17,8 @@ import os
 
 import numpy as np
 
+from glidermpc.ocp.layout import controls_at_nodes
+
 __all__ = ["numba_available", "use_compiled", "jit", "RHS_SIGNATURE", "JAC_SIGNATURE", "rk4_compiled", "dopri5_nodes",
            "DOPRI5_B"]
 
@@ -461,7 +463,7 @@ def dopri5_nodes(kernels, t, U, foh, x0, rtol, atol):
     t = np.ascontiguousarray(t, dtype=float)
     U = np.ascontiguousarray(U, dtype=float)
     if not foh:
-        U = np.ascontiguousarray(np.vstack([U, U[-1:]]))      # never read: room for the formula
+        U = np.ascontiguousarray(controls_at_nodes(U, U.shape[0] + 1))  # never read: room for the formula
     x0 = np.ascontiguousarray(x0, dtype=float)
     nx = x0.size
     cap = 64 * (t.size - 1) + 1024

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NodeLayout"]
+__all__ = ["NodeLayout", "controls_at_nodes"]
 
 
 class NodeLayout:
@@ -59,3 +59,18 @@ class NodeLayout:
         """
         nxz = self.n_nodes * self.n_x
         return z[:nxz].reshape(self.n_nodes, self.n_x), z[nxz:].reshape(self.n_unodes, self.n_u)
+
+
+def controls_at_nodes(U, n_nodes):
+    """The controls at every node: a zero-order hold's ``n_nodes - 1`` values with the last one
+    held at the final node (a first-order hold's already has them).
+
+    Parameters
+    ----------
+    U : array_like
+        Control nodes, ``(n_nodes, n_u)`` or ``(n_nodes - 1, n_u)``.
+    n_nodes : int
+        Number of state nodes.
+    """
+    U = np.asarray(U, float)
+    return U[:n_nodes] if U.shape[0] >= n_nodes else np.vstack([U, U[-1:]])

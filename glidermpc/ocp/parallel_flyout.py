@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from glidermpc.ocp.kernels import _A as DP_A, _C as DP_C, _E as DP_E, DOPRI5_B as DP_B
+from glidermpc.ocp.layout import controls_at_nodes
 from glidermpc.ocp.scan import affine_scan
 
 __all__ = ["fly_intervals"]
@@ -134,7 +135,7 @@ def fly_intervals(model, t, U, foh, x0, Y, rtol=1e-10, atol=1e-12):
     x0 = np.asarray(x0, float)
     N = t.size - 1
     if not foh:
-        U = np.vstack([U[:N], U[N - 1:N]])
+        U = controls_at_nodes(U[:N], N + 1)
     scale = np.maximum(np.asarray(model.x_scale, float), np.abs(np.asarray(Y, float)).max(axis=0))
     starts = np.array(Y, float)[:N]
     starts[0] = x0

@@ -15,6 +15,7 @@ import numpy as np
 
 from glidermpc.files import atomic_write_text, write_json
 
+from glidermpc.ocp.layout import controls_at_nodes
 from glidermpc.ocp.status import Status
 
 __all__ = ["Result", "Edges", "fly_out"]
@@ -321,9 +322,7 @@ class Result:
         seed = np.concatenate([self.X, np.zeros((self.X.shape[0], flyer.n_x - n))], axis=1)
         if flyer.n_x == n:
             return seed
-        K = self.X.shape[0]
-        U = np.asarray(self.U, float)
-        U_nodes = U if U.shape[0] == K else np.vstack([U, U[-1:]])
+        U_nodes = controls_at_nodes(self.U, self.X.shape[0])
         with np.errstate(all="ignore"):
             rates = flyer.evaluate(seed, U_nodes, jacobians=False)[0][:, n:]
         if not np.all(np.isfinite(rates)):

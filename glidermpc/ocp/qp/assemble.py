@@ -33,7 +33,8 @@ from glidermpc.ocp.memo import StructureCache
 from glidermpc.ocp.qp.convexity import convexity_method, convexity_test
 from glidermpc.ocp.qp.csc import CSCMatrix, coo_of
 
-__all__ = ["QPData", "TrajectoryStructure", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT", "GAUSS_NEWTON_WEIGHT_MAX"]
+__all__ = ["QPData", "TrajectoryStructure", "TrustRegionQP", "CONTROL_TRUST_WEIGHT", "GAUSS_NEWTON_WEIGHT",
+           "GAUSS_NEWTON_WEIGHT_MAX"]
 
 #: Weight of the controls in the trust-region metric, relative to the states'.
 CONTROL_TRUST_WEIGHT = 1e-2

@@ -31,6 +31,12 @@ ACTIVE_BOUND_MULTIPLIER = 1e-8
 #: definite on the other variables (1e2 is the least that does it for the pump on its rate
 #: limit at tf = 300 s) ...
 ACTIVE_BOUND_CURVATURE = 1e3
+#: ... raised tenfold, up to this, while the Hessian cannot be convexified with it [same unit]:
+#: a state held on its bound couples to its neighbours through the dynamics (V on a floor at
+#: two nodes of a touch point needed 1e4; at 1e3 every step was first order, 111 iterations
+#: against 14). The least that does keeps the pinning gentle, so that a variable an arc of the
+#: bound is about to release is not held back.
+ACTIVE_BOUND_CURVATURE_MAX = 1e6
 #: ... once the scaled defects are below this [-]: near a solution, where the bounds that hold
 #: are settled. Before, the variable is free to cross to another bound (a terminal box on
 #: gamma(tf): held from the second iteration at 5e-3, it stayed on the steeper, dearer edge).
@@ -115,11 +121,11 @@ class SCPSettings:
             raise ValueError("SCPSettings needs radius_min <= radius0 <= radius_max")
 
 
-def update_trust_region(rho: float, radius: float, s: SCPSettings):
+def update_trust_region(rho: float, radius: float, s: SCPSettings, may_grow: bool = True):
     """The trust-region rule: returns ``(new_radius, accept)``.
 
     A poor ratio of actual to predicted reduction rejects the step and shrinks the region; a
-    fair one accepts and shrinks; a good one accepts and grows.
+    fair one accepts and shrinks; a good one accepts and grows, unless ``may_grow`` is false.
 
     Parameters
     ----------
@@ -129,12 +135,15 @@ def update_trust_region(rho: float, radius: float, s: SCPSettings):
         Current trust radius.
     s : SCPSettings
         Thresholds and factors.
+    may_grow : bool
+        False right after a rejected step: the radius it was rejected at is known to be too
+        large, and growing back to it would repeat the rejection.
     """
     if rho < s.rho_accept:
         return max(s.shrink * radius, s.radius_min * 0.1), False
     if rho < s.rho_shrink:
         return max(s.shrink * radius, s.radius_min * 0.1), True
-    if rho > s.rho_grow:
+    if rho > s.rho_grow and may_grow:
         return min(s.grow * radius, s.radius_max), True
     return radius, True
 
@@ -325,6 +334,7 @@ class SCPSolver:
         self._active = None          # variables the last accepted QP held on a bound
         self._held = None            # ... and the one before it too
         self._consecutive_failures = 0
+        self._just_rejected = False   # the last step was rejected: the next good one does not grow the radius
         self._t_start = time.perf_counter()
         # the first iteration linearises at this very point: integrate once, with sensitivities
         X, U = disc.unpack(self.z)
@@ -382,13 +392,22 @@ class SCPSolver:
             # only while the linearised defects can be met: with a virtual control in play the
             # Gauss-Newton term that convexifies the curvature would also weigh the violation
             curvature = disc.lagrangian_hessian(X, U, self.duals)
-            if self._held is not None and self.defect_norm <= HELD_BOUND_DEFECT:
-                # the curvature is only needed definite where the bounds let the step move, but
-                # the QP's test takes the defects' null space whole: with the pump on its rate
-                # limit it fails, and every step would be a first-order one (linear convergence)
-                where = self._hess_diag[self._held[self._hess_diag_var]]
-                curvature[where] += ACTIVE_BOUND_CURVATURE / self.qp.z_scale[disc.hess_rows[where]] ** 2
-        data = self.qp.data(self.z, c, jac, self.radius, curvature)
+        if curvature is not None and self._held is not None and self.defect_norm <= HELD_BOUND_DEFECT:
+            # the curvature is only needed definite where the bounds let the step move, but the
+            # QP's test takes the defects' null space whole: with the pump on its rate limit it
+            # fails, and every step would be a first-order one (linear convergence)
+            where = self._hess_diag[self._held[self._hess_diag_var]]
+            unit = 1.0 / self.qp.z_scale[disc.hess_rows[where]] ** 2
+            pinned = curvature.copy()
+            weight = ACTIVE_BOUND_CURVATURE
+            while True:
+                pinned[where] = curvature[where] + weight * unit
+                data = self.qp.data(self.z, c, jac, self.radius, pinned)
+                if self.qp.sigma > 0.0 or not 0.0 < weight < ACTIVE_BOUND_CURVATURE_MAX:
+                    break
+                weight *= 10.0
+        else:
+            data = self.qp.data(self.z, c, jac, self.radius, curvature)
         t2 = time.perf_counter()
         sol = self.backend.solve(data, self._warm)
         cnt = self.counters
@@ -426,7 +445,8 @@ class SCPSolver:
                     z_new, c_new, nu, rho, predicted, step_norm = trial2
                     sol = sol2
                     cnt.corrections += 1
-        self.radius, accepted = update_trust_region(rho, self.radius, s)
+        self.radius, accepted = update_trust_region(rho, self.radius, s, may_grow=not self._just_rejected)
+        self._just_rejected = not accepted
         if accepted:
             self.z, self.c = z_new, c_new
             self.merit = self._merit(self.z, self.c)

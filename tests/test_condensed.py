@@ -200,14 +200,18 @@ def test_active_set_meets_the_kkt_conditions_or_declines(seed):
         _check_box_kkt(H2, 5 * g, E, e, lower / 2, upper / 2, tough)
 
 
+@pytest.mark.parametrize("speed_min", [0.0, None])
 @pytest.mark.parametrize("r_alpha", [100.0, 1.0])
-def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha):
+def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha, speed_min):
     # R_alpha = 1: the controls' Hessian is indefinite off the fixed final states' null space, so a
-    # test on the whole input space would drop the curvature at every iteration (64 iterations)
+    # test on the whole input space would drop the curvature at every iteration (64 iterations).
+    # Without a floor on V the family is unbounded and gets the null-space test; with the default
+    # floor (never reached here) the whole Hessian is tested, as OSQP needs it
     previous = kernels.use_compiled(False)
     try:
-        ref = solve_pullup(report_problem(r_alpha=r_alpha), solver="osqp", fly_out=False)
-        ours = solve_pullup(report_problem(r_alpha=r_alpha), solver="auto", fly_out=False)
+        problem = report_problem(r_alpha=r_alpha, speed_min=speed_min)
+        ref = solve_pullup(problem, solver="osqp", fly_out=False)
+        ours = solve_pullup(problem, solver="auto", fly_out=False)
     finally:
         kernels.use_compiled(previous)
     assert ours.status == ref.status == "converged"
@@ -258,16 +262,24 @@ def test_an_infeasible_request_is_called_so_as_with_osqp():
     assert abs(r.cost - ref.cost) <= 1e-8 * ref.cost
 
 
-def test_bounds_on_states_go_to_osqp():
+@pytest.mark.parametrize("alpha_max_deg, binds", [(6.0, False), (4.5, True)])
+def test_a_binding_state_bound_goes_to_osqp(alpha_max_deg, binds):
+    # the rigid body's alpha peaks at 5.16 deg unbounded: a 6 deg bound never binds, and the
+    # condensed method solves every QP; at 4.5 deg it binds, and OSQP takes those QPs
     from glidermpc.glider.rigid_pullup import rigid_body_problem
 
-    problem = rigid_body_problem(N=30, alpha_max=math.radians(6.0))
+    bound = math.radians(alpha_max_deg)
+    problem = rigid_body_problem(N=30, alpha_max=bound)
     backend, osqp = CondensedBackend(), OSQPBackend()
     r = solve_pullup(problem, solver=backend, fly_out=False)
     ref = solve_pullup(problem, solver=osqp, fly_out=False)
     assert r.status == ref.status == "converged"
-    assert backend.condensed_solves == 0 and backend.setups >= 1
     assert abs(r.cost - ref.cost) <= 1e-8 * abs(ref.cost)
+    assert float(np.abs(r.X[:, 1]).max()) <= bound * (1 + 1e-9)
+    if binds:
+        assert backend.setups >= 1 and float(np.abs(r.X[:, 1]).max()) >= bound * (1 - 1e-6)
+    else:
+        assert backend.setups == 0 and backend.condensed_solves > 0
 
 
 def test_the_one_shot_pullup_runs_without_scipy():
@@ -284,7 +296,7 @@ def test_an_unreachable_fixed_state_is_retried_convexified_whole():
     # counted) and the elastic QPs then get the whole Hessian convex
     previous = kernels.use_compiled(False)
     try:
-        problem = report_problem(N=40).replace(fixed_controls={1: 0.0})
+        problem = report_problem(N=40, speed_min=0.0).replace(fixed_controls={1: 0.0})
         backend = CondensedBackend()
         r = solve_pullup(problem, solver=backend, strategy="dive-then-climb", fly_out=False)
         ref = solve_pullup(problem, solver=OSQPBackend(), strategy="dive-then-climb", fly_out=False)

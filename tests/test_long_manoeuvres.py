@@ -89,41 +89,44 @@ def test_tf_path_is_geometric():
     assert all(b / a <= 2.0 + 1e-12 for a, b in zip([40.0] + path[:-1], path))
 
 
+def _continuation_attempt(result):
+    return next(a for a in result.attempts if a.start == "continuation")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("tf", [90.0, 300.0])
 def test_point_mass_long_tf_with_a_bounded_pump(tf):
-    # a Slocum pump's 40 cc/s (shortest feasible tf 30.77 s): continuation's steps took 15-85
-    # iterations, beyond the default's first round (8-16 since the pump's arc keeps its duration
-    # on transfer and the curvature is kept off its bound)
+    # a Slocum pump's 40 cc/s (shortest feasible tf 30.77 s): the default runs the pump-bounded
+    # starts side by side and keeps the cheapest; the schedule keeps the pump within its rate,
+    # the speed on or above the floor, and flies out to its end state
     from glidermpc.glider.units import U_from_pump_rate_ccps, pump_rate_ccps_from_U
-    from glidermpc.ocp.scp import SCPSettings
 
     bound = U_from_pump_rate_ccps(40.0)
-    r = solve_pullup(report_problem(tf=tf, pump_max=bound))
-    assert r.status == "converged" and r.strategy == "continuation"
+    p = report_problem(tf=tf, pump_max=bound)
+    r = solve_pullup(p)
+    assert r.status == "converged"
     assert float(np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max()) <= 40.0 * (1 + 1e-6)
+    assert r.X[:, 0].min() >= p.x_lo[0] * (1 - 1e-6)
     assert r.cost == pytest.approx(_quadrature_cost(r), rel=1e-6)
     err = r.flyout["target_error"]
     assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
     assert r.cost > solve_pullup(report_problem(tf=tf), fly_out=False).cost     # the bound costs effort
-    if tf == 90.0:
-        # the shaped start alone, given iterations enough, reaches the same optimum
-        direct = solve_pullup(report_problem(tf=tf, pump_max=bound), strategy="dive-then-climb",
-                              settings=SCPSettings(max_iterations=200), fly_out=False)
-        assert direct.status == "converged" and direct.cost == pytest.approx(r.cost, rel=1e-6)
+    converged = [a.cost for a in r.attempts if a.converged]
+    assert r.cost == pytest.approx(min(converged), rel=1e-12)
 
 
-@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (150.0, 1.3874617), (300.0, 1.3850676)])
+@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3457652), (150.0, 1.3327522), (300.0, 1.2602867)])
 def test_bounded_pump_long_tf_costs(tf, cost):
-    # measured with a 40 cc/s pump: the cost falls slowly with tf (1.4184530 at 60 s), every
-    # continuation step converges; the curvature kept on the free variables takes the steps
-    # there in 10-50 iterations
+    # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf; the
+    # continuation's every step converges, and the cheapest of the four starts is kept
+    from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
     r = solve_pullup(report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
-    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.status == "converged"
     assert r.cost == pytest.approx(cost, rel=1e-6)
-    assert all(s["status"] == "converged" for s in r.attempts[0].steps)
+    assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
+    assert all(s["status"] == "converged" for s in _continuation_attempt(r).steps)
 
 
 def test_transfer_keeps_the_arc_where_the_pump_sits_on_its_bound():
@@ -160,18 +163,18 @@ def test_transfer_without_a_bound_on_it_stretches_evenly():
     assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.4384360), (20.0, 62.2, 3.7237479), (10.0, 150.0, 1.6228176)])
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4783778)])
 def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
-    # just above the bound, where the shaped start converges; measured costs
+    # just above the bound, where the shaped start converges; measured costs, with the floor
     from glidermpc.glider.pullup import ANCHOR_RATE_FACTOR, rate_limit_time
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
     p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(ccps))
     r = solve_pullup(p, fly_out=False)
-    assert r.status == "converged" and r.strategy == "continuation"
+    assert r.status == "converged"
     assert r.cost == pytest.approx(cost, rel=1e-6)
-    steps = r.attempts[0].steps
+    steps = _continuation_attempt(r).steps
     assert steps[0]["tf"] == pytest.approx(ANCHOR_RATE_FACTOR * rate_limit_time(p))
     assert all(s["status"] == "converged" for s in steps)
 

@@ -156,7 +156,8 @@ def test_multistart_finds_the_continuation_branch_at_long_tf(tf):
 
 @pytest.mark.slow
 def test_tf60_two_branches():
-    r = solve_pullup(report_problem(tf=60.0), strategy="multistart")
+    # without the speed floor, which the second branch's slow climb would touch
+    r = solve_pullup(report_problem(tf=60.0, speed_min=0.0), strategy="multistart")
     found = r.counters["branches"]
     assert len(found) >= 2 and found[1]["cost"] > 2.0 * found[0]["cost"]
     assert r.cost == pytest.approx(found[0]["cost"], rel=1e-6)
@@ -190,11 +191,12 @@ def test_tf90_second_branch_exists_above_the_kept_one():
     from glidermpc.ocp.scp import SCPSettings
     from glidermpc.ocp.shooting import MultipleShooting
 
-    kept = solve_pullup(report_problem(tf=90.0), strategy="multistart", fly_out=False)
-    p60 = report_problem(tf=60.0)
+    # (without the speed floor, which the second branch's slow climb would touch)
+    kept = solve_pullup(report_problem(tf=90.0, speed_min=0.0), strategy="multistart", fly_out=False)
+    p60 = report_problem(tf=60.0, speed_min=0.0)
     r60 = solve_pullup(p60, guess=guess_for_shape("light-first", MultipleShooting().discretize(p60)), fly_out=False)
     assert r60.success and r60.cost > 2.0 * solve_pullup(report_problem(tf=60.0), fly_out=False).cost
-    p90 = report_problem(tf=90.0)
+    p90 = report_problem(tf=90.0, speed_min=0.0)
     guess = transfer_guess(r60, MultipleShooting().discretize(p90))
     other = solve_pullup(p90, guess=guess, settings=SCPSettings(max_iterations=200))
     assert other.success

@@ -61,7 +61,7 @@ MODELS = ("point-mass", "rigid-body")
 
 #: Flags (argparse dests) that only the 3-state problem reads, with their flag spelling.
 POINT_MASS_ONLY = {"r_alpha": "--r-alpha", "gamma0_deg": "--gamma0-deg", "net_mass0_kg": "--net-mass0-kg",
-                   "gammaf_deg": "--gammaf-deg", "net_massf_kg": "--net-massf-kg"}
+                   "gammaf_deg": "--gammaf-deg", "net_massf_kg": "--net-massf-kg", "speed_min": "--speed-min"}
 
 #: Flags that only the rigid-body problem reads.
 RIGID_BODY_ONLY = {"equal_mass": "--equal-mass", "table1": "--table1", "free_pump": "--free-pump",
@@ -285,6 +285,10 @@ def add_point_mass_problem_flags(p):
     _add(p, "--pump-max-ccps", number("--pump-max-ccps", *PUMP_RANGE_CCPS, lo_open=True, unit="cc/s",
                                       why="a Slocum shallow pump gives about 40 cc/s"),
          "bound on |pump rate| [cc/s] (a Slocum shallow pump: 40)")
+    _add(p, "--speed-min", number("--speed-min", 0.0, SPEED_RANGE_MPS[1], unit="m/s",
+                                  why="0 for none; at most the end speeds"),
+         "floor on the speed V [m/s], 0 for none (default the stall speed of forward flight, |alpha| "
+         "within 7 deg at the larger end net weight: 0.60 for the report's vehicle)", default=None)
     p.add_argument("--fixed-pump", action="store_true", help="hold the pump at the constant rate (Wtf - Wt0)/tf")
     p.add_argument("--solver", choices=("auto", "ipm", "condensed", "osqp", "clarabel", "cvxpy"), default="auto",
                    help="QP backend: auto (default: the banded interior-point method where numba runs, which a "
@@ -329,7 +333,7 @@ def point_mass_problem(args):
         gammaf=math.radians(_pick(args, "gammaf_deg", REPORT_START["gammaf_deg"])), Wtf=Wtf,
         alpha_max=math.radians(args.alpha_max_deg) if args.alpha_max_deg else None,
         pump_max=float(U_from_pump_rate_ccps(args.pump_max_ccps)) if args.pump_max_ccps else None,
-        fixed_pump=bool(getattr(args, "fixed_pump", False)), params=p)
+        fixed_pump=bool(getattr(args, "fixed_pump", False)), params=p, speed_min=getattr(args, "speed_min", None))
 
 
 def add_rigid_body_problem_flags(p, shared=True, baseline=False):

@@ -25,7 +25,8 @@ from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
 __all__ = ["report_problem", "solve_pullup", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
-           "STRATEGIES", "RIGID_STRATEGIES", "REPORT_BC", "RIGID_SCP_DEFAULTS", "default_settings",
+           "STRATEGIES", "RIGID_STRATEGIES", "PUMP_BOUNDED_STARTS", "REPORT_BC", "RIGID_SCP_DEFAULTS",
+           "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings",
            "guess_for_shape", "LONG_TF", "ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
            "MULTISTART_TRIAL_ITERATIONS", "PULLUP_EDGES", "PullupEdges"]
 
@@ -52,6 +53,16 @@ STRATEGIES = {
     "multistart": ("dive-then-climb", "straight", "shallow-dive", "deep-dive", "light-first", "long-dive",
                    "continuation", "fixed-pump"),  # keep the best
 }
+
+#: The starts of the default strategy where the pump's rate is bounded (point mass), run side
+#: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
+#: bang-bang arcs whose timing has several local optima: a late pull-up after a long dive, which
+#: continuation in tf follows, and an early one followed by a long climb. Measured against
+#: multistart's 8 starts, with the forward-flight floor, over 10-40 cc/s and tf up to 300 s
+#: (benchmarks/bench_long_manoeuvres.py): the cheapest branch was reached by one of these.
+#: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
+#: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
+PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "light-first")
 
 #: Initial-guess strategies for the rigid body (:mod:`glidermpc.glider.guesses`): the starts each tries.
 RIGID_STRATEGIES = {
@@ -213,6 +224,12 @@ PULLUP_EDGES = PullupEdges()
 #: 10 iterations to J = 1.7749e-05, where 1e4 took 29 to a worse local optimum (6.0318e-05).
 RIGID_SCP_DEFAULTS = {"penalty": 1e4}
 
+#: SCP settings for the point mass whose pump rate is bounded, when none are given. Its optimum
+#: rides the rate limit and the speed floor on arcs whose ends move one node at a time, about
+#: ten iterations a node: from the straight line at 40 cc/s and tf = 90 s, 102 iterations to
+#: the cheapest branch (J = 1.3457652), which the engine's default of 100 cuts off at 1.3457654.
+PUMP_BOUNDED_SCP_DEFAULTS = {"max_iterations": 200}
+
 
 def default_settings(problem, **overrides) -> SCPSettings:
     """The SCP settings :func:`solve_pullup` uses for ``problem`` when none are given.
@@ -220,19 +237,22 @@ def default_settings(problem, **overrides) -> SCPSettings:
     Parameters
     ----------
     problem : OptimalControlProblem
-        The problem (:data:`RIGID_SCP_DEFAULTS` for the rigid body with its pump held).
+        The problem (:data:`RIGID_SCP_DEFAULTS` for the rigid body with its pump held,
+        :data:`PUMP_BOUNDED_SCP_DEFAULTS` for the point mass whose pump rate is bounded).
     **overrides
         Further :class:`~glidermpc.ocp.scp.SCPSettings` fields (for example ``verbose=True``).
     """
     rigid_fixed_pump = isinstance(problem.model, RigidBodyModel) and bool(problem.fixed_controls)
     base = dict(RIGID_SCP_DEFAULTS) if rigid_fixed_pump else {}
+    if _keeps_the_cheapest(problem, "auto"):
+        base.update(PUMP_BOUNDED_SCP_DEFAULTS)
     base.update(overrides)
     return SCPSettings(**base)
 
 
 def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=None, Wt0=None, Vf=None,
                    gammaf=None, Wtf=None, alpha_max=None, pump_max=None, fixed_pump=False,
-                   params: GliderParams = SLOCUM_REPORT, wt_bounds=None):
+                   params: GliderParams = SLOCUM_REPORT, wt_bounds=None, speed_min=None):
     """The report's point-mass pull-up as an :class:`OptimalControlProblem`.
 
     Parameters
@@ -255,6 +275,15 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
         Vehicle.
     wt_bounds : tuple, optional
         ``(lo, hi)`` bounds on Wt [m/s^2] (bladder volume).
+    speed_min : float, optional
+        Floor on V [m/s], at most the end speeds; 0 for none. Default the speed of forward
+        flight: the stall speed (:func:`~glidermpc.glider.steady.stall_speed`, |alpha| within
+        7 deg) at the larger end net weight, 0.600 m/s for the report's vehicle. The report poses
+        the pull-up as a transition "while maintaining forward flight", to avoid stall. The
+        floor binds only where the pump is slow: there the cheapest path without it slows to a
+        few cm/s and falls through a vertical flip, where the point-mass model is singular
+        (gamma' has V in its denominator), and no optimum exists. Where the pump is fast the
+        report's optimum stays above the end speeds and the floor changes nothing.
     """
     tf = real("tf", tf, 0.0, MAX_TF, lo_open=True, unit="s")
     if not isinstance(fixed_pump, bool):
@@ -278,10 +307,18 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
     fixed = {}
     if fixed_pump:
         fixed = {1: (bc["Wtf"] - bc["Wt0"]) / tf}
-    x_lo = x_hi = None
+    end_speed = min(bc["V0"], bc["Vf"])
+    if speed_min is None:
+        from glidermpc.glider.steady import stall_speed
+
+        model_weight = max(abs(bc["Wt0"]), abs(bc["Wtf"])) * params.m
+        speed_min = min(stall_speed(model, model_weight), end_speed)
+    else:
+        speed_min = real("speed_min", speed_min, 0.0, end_speed, unit="m/s")
+    x_lo = [speed_min if speed_min > 0 else -np.inf, -np.inf, -np.inf]
+    x_hi = [np.inf, np.inf, np.inf]
     if wt_bounds is not None:
-        x_lo = [-np.inf, -np.inf, wt_bounds[0]]
-        x_hi = [np.inf, np.inf, wt_bounds[1]]
+        x_lo[2], x_hi[2] = wt_bounds
     name = f"report tf={tf:g} Ralpha={r_alpha:g} RU={r_u:g}" + (" fixed pump" if fixed_pump else "")
     return OptimalControlProblem(model=model, tf=tf, x0=x0, xf=xf, N=N, R=[r_alpha, r_u],
                                  u_lo=[-u for u in u_hi], u_hi=u_hi, fixed_controls=fixed,
@@ -391,11 +428,22 @@ def _update_attempt(a, solver, time_s):
         b.message, b.steps
 
 
+def _keeps_the_cheapest(problem, strategy) -> bool:
+    """Whether ``strategy`` runs its starts side by side and keeps the cheapest converged one
+    (multistart; auto on a point mass whose pump rate is bounded) instead of the first."""
+    if strategy == "multistart":
+        return True
+    return (strategy == "auto" and isinstance(problem.model, PointMassModel) and 1 not in problem.fixed_controls
+            and rate_limit_time(problem) > 0)
+
+
 def _start_names(problem, strategy, table):
     rigid = isinstance(problem.model, RigidBodyModel)
     names = list(table[strategy])
     if strategy != "auto":
         return names
+    if _keeps_the_cheapest(problem, strategy):
+        return list(PUMP_BOUNDED_STARTS)
     kind = type(problem.model).__name__
     if rigid and 1 not in problem.fixed_controls:
         names = ["point-mass", "straight", "continuation"]
@@ -424,7 +472,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
           only when the one before has not converged within :data:`TRIAL_ITERATIONS` (a start
           already feasible then, to :data:`FEASIBLE_DEFECT`, is finished first); when none has,
           they go on in the same order until one converges. Beyond :data:`LONG_TF`
-          continuation comes first.
+          continuation comes first. On a point mass whose pump rate is bounded, the starts of
+          :data:`PUMP_BOUNDED_STARTS` run as in ``multistart``, keeping the cheapest converged.
         * ``continuation``: solve at :data:`ANCHOR_TF` and walk tf to the problem's
           (:mod:`glidermpc.glider.continuation`).
         * ``multistart``: every start of the table (8 structurally different ones), keeping
@@ -492,9 +541,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if guess is None and strategy not in table:
         raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
                          f"got {strategy!r}")
-    if settings is None and rigid:
+    if settings is None:
         settings = default_settings(problem)
-    settings = settings if settings is not None else SCPSettings()
     transcription = transcription if transcription is not None else MultipleShooting()
     if accuracy is not None and not isinstance(transcription, MultipleShooting):
         raise ValueError("accuracy needs the multiple-shooting transcription (h-refinement of its grid)")
@@ -507,7 +555,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     else:
         raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
     kind = type(problem.model).__name__
-    multistart = strategy == "multistart" and guess is None
+    multistart = guess is None and _keeps_the_cheapest(problem, strategy)
 
     def run(prob, tr, dsc, g, budget=None, pause=None):
         """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
@@ -626,7 +674,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             report(a, f" (the trial budget; {s.defect_norm:.1e} defect)")
             continue
         report(a)
-        if not multistart and (s.status is Status.CONVERGED or s.status is Status.INFEASIBLE):
+        infeasible = s.status is Status.INFEASIBLE and (not multistart or strategy == "auto")
+        if infeasible or (not multistart and s.status is Status.CONVERGED):
             # converged: done; infeasible: the verdict is the problem's (the penalty could not
             # shrink the defects any more), not the start's: another start would only repeat it
             break

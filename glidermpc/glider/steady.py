@@ -16,7 +16,12 @@ from glidermpc.checks import real
 from glidermpc.ocp.model import Model
 from glidermpc.glider.models import PointMassModel, RigidBodyModel
 
-__all__ = ["SteadyGlide", "steady_glide", "steady_state", "steady_control", "glide_polar", "TABLE1"]
+__all__ = ["SteadyGlide", "steady_glide", "steady_state", "steady_control", "glide_polar", "stall_speed",
+           "STALL_MARGIN", "TABLE1"]
+
+#: The stall margin on |alpha| [rad]: lift stays near-linear to about 15 deg (Berman 2003), and 7 deg
+#: keeps clear of a stall taken at about 12 deg (docs/sources.md#stall, assumed).
+STALL_MARGIN = math.radians(7.0)
 
 #: Table 1 of the report, as printed (tf = 60 s): initial and final rigid-body states, SI units.
 TABLE1 = {
@@ -135,6 +140,28 @@ def steady_state(model: Model, V: float, alpha: float) -> np.ndarray:
     if isinstance(model, RigidBodyModel):
         return np.array([s.V, s.alpha, s.theta, 0.0, s.W, s.Xcm])
     return np.array([s.V, s.gamma, s.Wt])
+
+
+def stall_speed(model: Model, W: float, alpha_margin: float = STALL_MARGIN) -> float:
+    """The slowest steady glide that carries the net weight ``W`` with |alpha| within the margin [m/s].
+
+    Lift and drag both scale with V^2 at a fixed alpha, so the glide at ``alpha_margin`` carries
+    W(V) = W(1 m/s) V^2, and the speed that carries |W| is sqrt(|W| / W(1 m/s)). Slower, the wing
+    cannot hold the flight path against that weight without stalling: it is the floor of forward
+    flight at that weight.
+
+    Parameters
+    ----------
+    model : PointMassModel or RigidBodyModel
+        The model whose lift and drag set the glide.
+    W : float
+        Net weight [N]; its sign (dive or climb) does not matter.
+    alpha_margin : float
+        Largest |alpha| [rad] in (0, pi/2); default :data:`STALL_MARGIN`.
+    """
+    W = real("W", W)
+    alpha_margin = real("alpha_margin", alpha_margin, 0.0, math.pi / 2, lo_open=True, hi_open=True, unit="rad")
+    return math.sqrt(abs(W) / steady_glide(model, 1.0, alpha_margin).W)
 
 
 def steady_control(model: Model, alpha: float) -> np.ndarray:

@@ -170,7 +170,7 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
     from glidermpc.verify.direct_shooting import solve_direct_shooting
     from glidermpc.verify.indirect import PointMassOCP, solve_indirect_bvp, solve_indirect_shooting
 
-    PointMassOCP(problem)                      # the problem class every method handles
+    ocp = PointMassOCP(problem)                # the problem class every method handles
     unknown = set(methods) - set(METHODS)
     if unknown:
         raise ValueError(f"methods must be among {METHODS}, got unknown {sorted(unknown)}")
@@ -206,6 +206,9 @@ def compare_methods(problem, *, methods=METHODS, solver="osqp", settings=None, l
         t1 = time.perf_counter()
         if name != "pseudospectral" and not usable:
             out[name] = _entry("skipped", "no SCP solution to start from")
+        elif name != "pseudospectral" and ocp.bounds_bind(sched.X):
+            out[name] = _entry("skipped", "a state bound binds on the SCP optimum (the floor on V, say): this "
+                               "method's conditions hold only where no state bound does")
         elif name != "pseudospectral" and sched.status == "infeasible":
             # nothing to verify: the second transcription still checks the verdict
             out[name] = _entry("skipped", "SCP found the problem infeasible: " + sched.message)

@@ -123,15 +123,21 @@ class VerifyResult:
         return self.cost - self.cost_fixed
 
 
+#: A state within this distance of its bound, relative to the state's scale, is on it [-].
+ON_STATE_BOUND_RTOL = 1e-6
+
+
 class PointMassOCP:
     """The data of an :class:`OptimalControlProblem` on the point-mass model, checked.
 
     Parameters
     ----------
     problem : OptimalControlProblem
-        Must use a :class:`PointMassModel`, have no state tracking (Q = 0), no finite state
-        bounds, strictly positive weights on the free controls, constant fixed controls and
-        terminal tolerances that are 0 (fixed) or inf (free).
+        Must use a :class:`PointMassModel`, have no state tracking (Q = 0), strictly positive
+        weights on the free controls, constant fixed controls and terminal tolerances that are 0
+        (fixed) or inf (free). Its state bounds (the forward-flight floor on V, say) are not
+        imposed: the necessary conditions here are those of an optimum that does not touch
+        them, and :meth:`bounds_bind` tells whether a trajectory does.
 
     Raises
     ------
@@ -148,8 +154,6 @@ class PointMassOCP:
                              f"{type(model).__name__}")
         if np.any(problem.Q != 0):
             raise ValueError("state tracking (Q != 0) is not supported by the verification tools")
-        if np.any(np.isfinite(problem.x_lo)) or np.any(np.isfinite(problem.x_hi)):
-            raise ValueError("state bounds are not supported by the verification tools")
         tol = problem.xf_tol
         if np.any((tol > 0) & np.isfinite(tol)):
             raise ValueError(f"xf_tol must be 0 (fixed) or inf (free) per component, got {tol}")
@@ -187,6 +191,19 @@ class PointMassOCP:
                 raise ValueError(f"the fixed pump rate U = {self.fixed[1]} m/s^3 reaches Wt(tf) = {reach} "
                                  f"m/s^2, not xf[2] = {self.xf[2]}: the problem is infeasible")
             self.redundant_final[2] = True
+
+    def bounds_bind(self, X) -> bool:
+        """Whether the states ``X`` (``(n, 3)``, SI) reach the problem's state bounds anywhere
+        but at the fixed end points: then these conditions are not the optimum's.
+
+        Parameters
+        ----------
+        X : array_like
+            States along a trajectory.
+        """
+        X = np.asarray(X, dtype=float)[1:-1]
+        gap = ON_STATE_BOUND_RTOL * self.model.x_scale
+        return bool(np.any(X <= self.problem.x_lo + gap) or np.any(X >= self.problem.x_hi - gap))
 
     # ------------------------------------------------------------------------------
     def legendre_clebsch(self, x, lam):

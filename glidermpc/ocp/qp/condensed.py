@@ -15,10 +15,11 @@ run backwards. Nothing here imports scipy, which is the point: a one-shot solve 
 fraction of the time (the command line's ``pullup`` and ``steady``).
 
 It takes the hard QP of the SCP's subproblem (rows: the defects, then one bound row per
-variable). A QP with bounds on states, with more free inputs than :data:`MAX_INPUTS`, or without
-a chain goes to OSQP; a hard QP it cannot solve (infeasible: the elastic QP decides, by
-Clarabel) is reported as failed, and any other failure goes to Clarabel, counted in
-``fallbacks``. Every solution is checked against the full QP's optimality conditions.
+variable). The states' bounds are checked after the solve: a QP where one binds, with more free
+inputs than :data:`MAX_INPUTS`, or without a chain goes to OSQP (a solution that meets every
+state's bound without them is the bounded QP's too); a hard QP it cannot solve (infeasible:
+the elastic QP decides, by Clarabel) is reported as failed, and any other failure goes to
+Clarabel, counted in ``fallbacks``. Every solution is checked against the full QP's optimality conditions.
 """
 from __future__ import annotations
 
@@ -164,8 +165,8 @@ class ChainCondenser:
     def solve(self, P_values, q, A_values, l, u):
         """The hard QP's solution as ``(x, y, status)`` (``x`` None on failure).
 
-        Returns None when the QP's values do not fit the method (inequality bounds, a set
-        coefficient that is not -1, defect rows that are not equalities).
+        Returns None when the QP's values do not fit the method (a state's bound that binds, a
+        set coefficient that is not -1, defect rows that are not equalities).
 
         Parameters
         ----------
@@ -181,8 +182,7 @@ class ChainCondenser:
         lo, hi = l[nc:], u[nc:]
         fixed = lo == hi
         bounded = ~fixed & (np.isfinite(lo) | np.isfinite(hi))
-        if (not np.all(J_values[self.at_dep] == -1.0) or not np.array_equal(l[:nc], u[:nc])
-                or np.any(bounded[self.dep])):
+        if not np.all(J_values[self.at_dep] == -1.0) or not np.array_equal(l[:nc], u[:nc]):
             return None
         r = u[:nc]
         T = self._chain(J_values, fixed)
@@ -217,6 +217,10 @@ class ChainCondenser:
         d = d0
         d[W] = w
         d[D] = Tw @ w + s
+        bounded_states = D[bounded[D]]
+        if np.any(d[bounded_states] < lo[bounded_states]) or np.any(d[bounded_states] > hi[bounded_states]):
+            # a state's bound binds: the method knows only the inputs' bounds, so OSQP decides
+            return None
         # the defects' multipliers from the stationarity of the states they set: lam_k = h_k +
         # L_{k+1}' lam_{k+1}, the chain run backwards
         v = self._times_P(d) + q

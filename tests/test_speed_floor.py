@@ -1,0 +1,85 @@
+"""The floor of forward flight (issue #15): stall speed, the speed bound of the point-mass
+pull-up, and the starts the default runs side by side where the pump's rate is bounded."""
+import math
+
+import numpy as np
+import pytest
+
+from glidermpc.glider.params import SLOCUM_REPORT
+from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS, REPORT_BC, report_problem, solve_pullup
+from glidermpc.glider.steady import STALL_MARGIN, stall_speed, steady_glide
+from glidermpc.glider.units import U_from_pump_rate_ccps
+
+
+def _model():
+    return report_problem().model
+
+
+@pytest.mark.parametrize("W", [0.5, 6.2, -6.2, 20.0])
+def test_stall_speed_is_the_steady_glide_at_the_margin_that_carries_the_weight(W):
+    m = _model()
+    vs = stall_speed(m, W)
+    glide = steady_glide(m, vs, STALL_MARGIN)
+    assert glide.W == pytest.approx(abs(W), rel=1e-10)
+    # lift and drag scale with V^2: four times the weight needs twice the speed
+    assert stall_speed(m, 4 * W) == pytest.approx(2 * vs, rel=1e-12)
+    # a larger angle of attack carries the weight slower
+    assert stall_speed(m, W, math.radians(10.0)) < vs
+
+
+def test_the_report_vehicles_floor_lies_below_its_end_speed():
+    W = REPORT_BC["Wt0"] * SLOCUM_REPORT.m
+    vs = stall_speed(_model(), W)
+    assert 0.5 < vs < REPORT_BC["V0"]
+    assert report_problem().x_lo[0] == pytest.approx(vs, rel=1e-12)
+    assert not np.isfinite(report_problem(speed_min=0.0).x_lo[0])
+
+
+def test_the_floor_changes_nothing_on_the_reports_case():
+    floored = solve_pullup(report_problem(), fly_out=False)
+    free = solve_pullup(report_problem(speed_min=0.0), fly_out=False)
+    assert floored.status == free.status == "converged"
+    assert floored.X[:, 0].min() > floored.problem.x_lo[0] + 0.05
+    assert floored.cost == pytest.approx(free.cost, rel=1e-9)
+
+
+def test_a_slow_pump_rides_the_floor_where_without_it_the_glider_all_but_stops():
+    # 20 cc/s, tf = 100 s: without the floor the cheapest path found slows to a few cm/s and
+    # flips through the vertical (gamma' has V in its denominator); with it, V touches the floor
+    p = report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged"
+    floor = p.x_lo[0]
+    assert r.X[:, 0].min() >= floor * (1 - 1e-6)
+    assert r.X[:, 0].min() == pytest.approx(floor, rel=1e-4)
+    free = solve_pullup(report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0), speed_min=0.0),
+                        fly_out=False)
+    assert free.X[:, 0].min() < 0.5 * floor
+    assert free.cost < r.cost              # the floor is a constraint: it costs effort
+
+
+def test_the_pump_bounded_default_keeps_the_cheapest_of_its_starts():
+    r = solve_pullup(report_problem(tf=61.0, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
+    assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
+    converged = [a for a in r.attempts if a.converged]
+    assert len(converged) >= 2
+    assert r.cost == pytest.approx(min(a.cost for a in converged), rel=1e-12)
+    assert r.strategy == min(converged, key=lambda a: a.cost).start
+    assert r.counters["branches"][0]["cost"] == pytest.approx(r.cost, rel=1e-9)
+
+
+@pytest.mark.parametrize("value", [0.9, -0.1, float("nan")])
+def test_a_floor_outside_its_range_is_refused_naming_it(value):
+    with pytest.raises(ValueError, match="speed_min") as e:
+        report_problem(speed_min=value)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("value, code", [("0.9", 2), ("-1", 2), ("fast", 2)])
+def test_the_cli_refuses_a_bad_floor_in_one_line(value, code, capsys):
+    from glidermpc.cli import main
+
+    assert main(["pullup", "--speed-min", value]) == code
+    err = capsys.readouterr().err.strip()
+    assert "--speed-min" in err or "speed_min" in err
+    assert "Traceback" not in err and len(err.splitlines()) <= 2

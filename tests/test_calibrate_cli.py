@@ -1,4 +1,5 @@
 """``glidermpc calibrate`` on the real ammonite flight, and its bad-input handling."""
+import dataclasses
 import json
 
 import pytest
@@ -38,7 +39,13 @@ def test_calibrate_writes_a_vehicle_that_matches_the_preset(tmp_path):
     assert main(["calibrate", ammonite_path(), "--out", str(out), "--json", str(js), "--cache-dir", str(tmp_path),
                  "--quiet"]) == 0
     mine, preset = load_vehicle_file(out), load_vehicle_file("slocum-ammonite")
-    assert mine.params == preset.params
+    for f in dataclasses.fields(preset.params):
+        theirs, ours = getattr(preset.params, f.name), getattr(mine.params, f.name)
+        if isinstance(theirs, float):
+            # the fit is rerun on this machine's numpy and scipy: the last digits may differ
+            assert ours == pytest.approx(theirs, rel=1e-12, abs=1e-15), f.name
+        else:
+            assert ours == theirs, f.name
     assert mine.calibration["Vg_m3"] == preset.calibration["Vg_m3"]
     assert mine.calibration["excluded_around_pump_reversals_s"] == 300.0
     d = json.loads(js.read_text())

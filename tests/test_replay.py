@@ -156,8 +156,13 @@ def test_gliderflight_dynamic_calibration_reproduces_the_recorded_one(flight, wi
     c = gliderflight_calibrate_dynamic(flight, cal.mask, cal.values)
     rec = RECORDED["gliderflight"]["values"]
     assert c["samples"] == 569 and c["stopped"] in ("max_evaluations", "converged")
-    for k in ("Vg", "Cd0", "epsilon"):
-        assert c["values"][k] == pytest.approx(rec[k], rel=1e-6), k
+    # it stops at its evaluation budget on a flat cost, so its digits follow the numpy and scipy
+    # builds: between numpy 2.4 releases Vg moved by 4.1e-5 relative and Cd0 by 0.8 %, each
+    # within a fraction of the steady calibration's standard error
+    for k, ours in (("Vg", "Vg"), ("Cd0", "CD0")):
+        assert abs(c["values"][k] - rec[k]) < 0.5 * cal.stderr[ours], (k, c["values"][k], cal.stderr[ours])
+        assert abs(c["values"][k] - cal.values[ours]) < 0.5 * cal.stderr[ours], (k, c["values"][k])
+    assert c["values"]["epsilon"] == pytest.approx(rec["epsilon"], abs=1e-6)
     assert abs(rec["Vg"] - cal.values["Vg"]) < 0.2 * cal.stderr["Vg"]
     assert abs(rec["Cd0"] - cal.values["CD0"]) < 0.3 * cal.stderr["CD0"]
     assert c["rms_mps"] == pytest.approx(0.0593, abs=0.0005)

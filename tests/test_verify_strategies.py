@@ -41,7 +41,9 @@ def test_every_strategy_shape_is_covered():
                 ids=lambda p: f"tf{p[0]:g}-{p[1]}")
 def run(request):
     tf, shape = request.param
-    prob = report_problem(tf=tf)
+    # without the speed floor: light-first's branch at 60 s would touch it, and the certificate's
+    # conditions are those of an arc off the state bounds
+    prob = report_problem(tf=tf, speed_min=0.0)
     guess = guess_for_shape(shape, MultipleShooting().discretize(prob))
     sched = solve_pullup(prob, guess=guess, fly_out=False)
     t, lam = scp_costates(sched)

@@ -1,12 +1,13 @@
 """The default strategy over tf: cost, time and the starts it took (issue #15).
 
-    python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300]
+    python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300] [--multistart]
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
 is 30.77 s, with 20 cc/s 61.54 s: continuation then anchors just above that bound). Prints
 the status, cost, wall time, the strategy and each start's iterations (a continuation's: every
-step's, anchor first), and the fly-out's largest terminal error.
+step's, anchor first), and the fly-out's largest terminal error. ``--multistart`` also solves
+each case with ``strategy="multistart"`` (8 starts) and prints the default's cost over its.
 """
 import argparse
 import os
@@ -20,6 +21,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pump-max-ccps", type=float, default=None, help="bound on |pump rate| [cc/s]")
     ap.add_argument("--tf", type=float, nargs="+", default=[30, 60, 90, 120, 200, 300], help="final times [s]")
+    ap.add_argument("--multistart", action="store_true", help="compare each cost with multistart's")
     args = ap.parse_args()
     pump = None if args.pump_max_ccps is None else U_from_pump_rate_ccps(args.pump_max_ccps)
     solve_pullup(report_problem())
@@ -34,6 +36,11 @@ def main():
                            for a in r.attempts)
         print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.7f}  {elapsed:5.2f} s  load {load:.2f}  "
               f"strategy {r.strategy} ({starts})  fly-out max error {err:.1e}", flush=True)
+        if args.multistart:
+            t0 = time.perf_counter()
+            m = solve_pullup(report_problem(tf=tf, pump_max=pump), strategy="multistart", fly_out=False)
+            print(f"           multistart {m.status}  J {m.cost:.7f}  {time.perf_counter() - t0:5.2f} s  "
+                  f"strategy {m.strategy}  default / multistart {r.cost / m.cost:.7f}", flush=True)
 
 
 if __name__ == "__main__":

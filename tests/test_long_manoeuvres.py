@@ -112,13 +112,13 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
     assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
     assert r.cost > solve_pullup(report_problem(tf=tf), fly_out=False).cost     # the bound costs effort
     converged = [a.cost for a in r.attempts if a.converged]
-    assert r.cost == pytest.approx(min(converged), rel=1e-12)
+    assert r.cost == pytest.approx(min(converged), rel=1e-6)
 
 
 @pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3457652), (150.0, 1.3327522), (300.0, 1.2602867)])
 def test_bounded_pump_long_tf_costs(tf, cost):
     # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf; the
-    # continuation's every step converges, and the cheapest of the four starts is kept
+    # continuation's every step converges, and the cheapest of the five starts is kept
     from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -163,7 +163,7 @@ def test_transfer_without_a_bound_on_it_stretches_evenly():
     assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4783778)])
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])
 def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
     # just above the bound, where the shaped start converges; measured costs, with the floor

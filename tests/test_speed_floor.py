@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from glidermpc.glider.params import SLOCUM_REPORT
-from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS, REPORT_BC, report_problem, solve_pullup
+from glidermpc.glider.pullup import BRANCH_RTOL, PUMP_BOUNDED_STARTS, REPORT_BC, report_problem, solve_pullup
 from glidermpc.glider.steady import STALL_MARGIN, stall_speed, steady_glide
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -63,8 +63,9 @@ def test_the_pump_bounded_default_keeps_the_cheapest_of_its_starts():
     assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
     converged = [a for a in r.attempts if a.converged]
     assert len(converged) >= 2
-    assert r.cost == pytest.approx(min(a.cost for a in converged), rel=1e-12)
-    assert r.strategy == min(converged, key=lambda a: a.cost).start
+    # the kept start is the first in order on the cheapest branch (its starts agree to BRANCH_RTOL)
+    assert r.cost == pytest.approx(min(a.cost for a in converged), rel=BRANCH_RTOL)
+    assert r.strategy in [a.start for a in converged if a.cost <= r.cost * (1 + BRANCH_RTOL)]
     assert r.counters["branches"][0]["cost"] == pytest.approx(r.cost, rel=1e-9)
 
 
@@ -83,3 +84,21 @@ def test_the_cli_refuses_a_bad_floor_in_one_line(value, code, capsys):
     err = capsys.readouterr().err.strip()
     assert "--speed-min" in err or "speed_min" in err
     assert "Traceback" not in err and len(err.splitlines()) <= 2
+
+
+def test_every_start_called_converged_is_stationary():
+    # 20 cc/s, tf = 100 s: the held-pump start, freed, once passed for converged after one
+    # rejected step (a second-order correction whose model predicted a rise, at 3.5196 where the
+    # free optimum is 1.8533). Restarted from each converged start without corrections, the SCP
+    # must stay put
+    from glidermpc.ocp.scp import SCPSettings
+
+    p = report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0))
+    r = solve_pullup(p, fly_out=False)
+    converged = [a for a in r.attempts if a.converged]
+    assert converged
+    plain = SCPSettings(max_iterations=200, second_order_correction=False)
+    for a in converged:
+        again = solve_pullup(p, guess=(a.result.X, a.result.U), settings=plain, fly_out=False)
+        assert again.status == "converged" and again.iterations <= 3, (a.start, again.iterations)
+        assert again.cost == pytest.approx(a.cost, rel=1e-8), a.start

@@ -59,10 +59,12 @@ STRATEGIES = {
 #: bang-bang arcs whose timing has several local optima: a late pull-up after a long dive, which
 #: continuation in tf follows, and an early one followed by a long climb. Measured against
 #: multistart's 8 starts, with the forward-flight floor, over 10-40 cc/s and tf up to 300 s
-#: (benchmarks/bench_long_manoeuvres.py): the cheapest branch was reached by one of these.
+#: (benchmarks/bench_long_manoeuvres.py --multistart): the cheapest branch was reached by one
+#: of these; the held pump freed is the one that found it at 40 cc/s and tf = 120 s (1.2945153,
+#: the next best 1.3223316).
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
-PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "light-first")
+PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "light-first", "fixed-pump")
 
 #: Initial-guess strategies for the rigid body (:mod:`glidermpc.glider.guesses`): the starts each tries.
 RIGID_STRATEGIES = {

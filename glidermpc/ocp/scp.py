@@ -441,7 +441,9 @@ class SCPSolver:
             cnt.qp_iterations += sol2.iterations
             if sol2.ok:
                 trial2 = self._trial(sol2)
-                if trial2[3] > rho:
+                # a corrected step the model itself calls no decrease is no candidate: its ratio
+                # is a placeholder, and taken, it would pass for a stationary point
+                if trial2[3] > rho and trial2[4] > s.tol_cost * (1.0 + abs(self.merit)):
                     z_new, c_new, nu, rho, predicted, step_norm = trial2
                     sol = sol2
                     cnt.corrections += 1
@@ -514,9 +516,10 @@ class SCPSolver:
     def _check_convergence(self, step_norm, predicted, tiny, accepted, sol):
         s = self.settings
         stationary = step_norm <= s.tol_step or predicted <= tiny
-        if not accepted and predicted <= tiny and self.defect_norm <= s.tol_defect:
+        if not accepted and abs(predicted) <= tiny and self.defect_norm <= s.tol_defect:
             # the model predicts no decrease from the current point: it is stationary whatever
-            # the trial's merit did (a rise by round-off of the penalised defects rejects it)
+            # the trial's merit did (a rise by round-off of the penalised defects rejects it).
+            # A clearly negative prediction is a QP answer worse than no step, not stationarity
             self._finish(Status.CONVERGED,
                          f"converged in {self.counters.iterations} iterations "
                          f"(predicted reduction {max(predicted, 0.0):.1e}, defect {self.defect_norm:.1e})")

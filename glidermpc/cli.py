@@ -189,8 +189,11 @@ def _one_line(exc) -> str:
 def _one_shot(args) -> bool:
     """Whether the command is one short solve (then numba's start-up would not pay back): a
     one-shot command, unless it asks for the compiled method or for every start (--multistart:
-    some ten solves)."""
+    some ten solves), or poses a point mass whose pump rate is bounded, where the default runs
+    five starts (40 cc/s, tf = 90 s: 11.1 s on numpy alone, 3.0 s compiled)."""
     many = getattr(args, "multistart", False) or getattr(args, "strategy", None) == "multistart"
+    many = many or (getattr(args, "model", "point-mass") == "point-mass" and bool(getattr(args, "pump_max_ccps", None))
+                    and not getattr(args, "fixed_pump", False) and getattr(args, "strategy", None) in (None, "auto"))
     return args.command in ONE_SHOT_COMMANDS and getattr(args, "solver", None) != "ipm" and not many
 
 

@@ -335,3 +335,16 @@ def test_simulate_vehicle_flag_replaces_the_scenario_vehicle(capsys):
     assert calibrated == load_scenario("slocum-shallow").vehicle.replace(Zcm=calibrated.Zcm)
     assert main(["simulate", "--vehicle", "no-such-vehicle", "--controller", "open-loop"]) == 2
     assert "no-such-vehicle" in capsys.readouterr().err
+
+
+def test_a_pump_bounded_point_mass_pullup_runs_the_compiled_engine():
+    # its default runs five starts: numba's start-up pays back (40 cc/s, tf 90 s: 3.0 s, 11.1 s
+    # on numpy alone); one start stays on numpy
+    from glidermpc.cli import _one_shot, _parser
+
+    def one_shot(argv):
+        return _one_shot(_parser(argv).parse_args(argv))
+
+    assert one_shot(["pullup"]) and one_shot(["pullup", "--pump-max-ccps", "40", "--strategy", "straight"])
+    assert not one_shot(["pullup", "--pump-max-ccps", "40"])
+    assert one_shot(["pullup", "--pump-max-ccps", "40", "--model", "rigid-body"])

@@ -200,13 +200,13 @@ def test_active_set_meets_the_kkt_conditions_or_declines(seed):
         _check_box_kkt(H2, 5 * g, E, e, lower / 2, upper / 2, tough)
 
 
-@pytest.mark.parametrize("speed_min", [0.0, None])
+@pytest.mark.parametrize("speed_min", [0.0, 0.6])
 @pytest.mark.parametrize("r_alpha", [100.0, 1.0])
 def test_condensed_scp_reaches_the_same_optimum_without_numba(r_alpha, speed_min):
     # R_alpha = 1: the controls' Hessian is indefinite off the fixed final states' null space, so a
     # test on the whole input space would drop the curvature at every iteration (64 iterations).
-    # Without a floor on V the family is unbounded and gets the null-space test; with the default
-    # floor (never reached here) the whole Hessian is tested, as OSQP needs it
+    # Without a floor on V the family is unbounded and gets the null-space test; with one at the
+    # stall speed (never reached here) the whole Hessian is tested, as OSQP needs it
     previous = kernels.use_compiled(False)
     try:
         problem = report_problem(r_alpha=r_alpha, speed_min=speed_min)

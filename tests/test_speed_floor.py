@@ -31,15 +31,22 @@ def test_the_report_vehicles_floor_lies_below_its_end_speed():
     W = REPORT_BC["Wt0"] * SLOCUM_REPORT.m
     vs = stall_speed(_model(), W)
     assert 0.5 < vs < REPORT_BC["V0"]
-    assert report_problem().x_lo[0] == pytest.approx(vs, rel=1e-12)
-    assert not np.isfinite(report_problem(speed_min=0.0).x_lo[0])
+    bounded = U_from_pump_rate_ccps(40.0)
+    assert report_problem(pump_max=bounded).x_lo[0] == pytest.approx(vs, rel=1e-12)
+    assert not np.isfinite(report_problem(pump_max=bounded, speed_min=0.0).x_lo[0])
+    # the default floor is where the pump's rate is bounded; unbounded or held, none
+    assert not np.isfinite(report_problem().x_lo[0])
+    assert not np.isfinite(report_problem(pump_max=bounded, fixed_pump=True).x_lo[0])
+    assert report_problem(speed_min=0.65).x_lo[0] == 0.65
 
 
-def test_the_floor_changes_nothing_on_the_reports_case():
-    floored = solve_pullup(report_problem(), fly_out=False)
-    free = solve_pullup(report_problem(speed_min=0.0), fly_out=False)
+@pytest.mark.parametrize("tf", [30.0, 60.0, 300.0])
+def test_the_floor_changes_nothing_where_the_pump_is_unbounded(tf):
+    vs = stall_speed(_model(), REPORT_BC["Wt0"] * SLOCUM_REPORT.m)
+    floored = solve_pullup(report_problem(tf=tf, speed_min=vs), fly_out=False)
+    free = solve_pullup(report_problem(tf=tf), fly_out=False)
     assert floored.status == free.status == "converged"
-    assert floored.X[:, 0].min() > floored.problem.x_lo[0] + 0.05
+    assert free.X[:, 0].min() > vs + 0.05
     assert floored.cost == pytest.approx(free.cost, rel=1e-9)
 
 

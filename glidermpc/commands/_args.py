@@ -287,8 +287,9 @@ def add_point_mass_problem_flags(p):
          "bound on |pump rate| [cc/s] (a Slocum shallow pump: 40)")
     _add(p, "--speed-min", number("--speed-min", 0.0, SPEED_RANGE_MPS[1], unit="m/s",
                                   why="0 for none; at most the end speeds"),
-         "floor on the speed V [m/s], 0 for none (default the stall speed of forward flight, |alpha| "
-         "within 7 deg at the larger end net weight: 0.60 for the report's vehicle)", default=None)
+         "floor on the speed V [m/s], 0 for none (default with --pump-max-ccps the stall speed of "
+         "forward flight, |alpha| within 7 deg at the larger end net weight: 0.60 for the report's "
+         "vehicle; without it none)", default=None)
     p.add_argument("--fixed-pump", action="store_true", help="hold the pump at the constant rate (Wtf - Wt0)/tf")
     p.add_argument("--solver", choices=("auto", "ipm", "condensed", "osqp", "clarabel", "cvxpy"), default="auto",
                    help="QP backend: auto (default: the banded interior-point method where numba runs, which a "

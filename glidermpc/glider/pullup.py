@@ -278,14 +278,16 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
     wt_bounds : tuple, optional
         ``(lo, hi)`` bounds on Wt [m/s^2] (bladder volume).
     speed_min : float, optional
-        Floor on V [m/s], at most the end speeds; 0 for none. Default the speed of forward
-        flight: the stall speed (:func:`~glidermpc.glider.steady.stall_speed`, |alpha| within
-        7 deg) at the larger end net weight, 0.600 m/s for the report's vehicle. The report poses
-        the pull-up as a transition "while maintaining forward flight", to avoid stall. The
-        floor binds only where the pump is slow: there the cheapest path without it slows to a
-        few cm/s and falls through a vertical flip, where the point-mass model is singular
-        (gamma' has V in its denominator), and no optimum exists. Where the pump is fast the
-        report's optimum stays above the end speeds and the floor changes nothing.
+        Floor on V [m/s], at most the end speeds; 0 for none. Default, where ``pump_max``
+        bounds a free pump, the speed of forward flight: the stall speed
+        (:func:`~glidermpc.glider.steady.stall_speed`, |alpha| within 7 deg) at the larger end
+        net weight, 0.600 m/s for the report's vehicle; otherwise none. The report poses the
+        pull-up as a transition "while maintaining forward flight", to avoid stall. The floor
+        binds where the pump is slow: there the cheapest path without it slows to a few cm/s
+        and falls through a vertical flip, where the point-mass model is singular (gamma' has
+        V in its denominator), and no optimum exists. With the pump unbounded the optimum
+        stays above the end speeds (tf = 30-300 s), and the floor, inactive, would only cost
+        the QP: 29.5 against 14.5 ms for the report's case.
     """
     tf = real("tf", tf, 0.0, MAX_TF, lo_open=True, unit="s")
     if not isinstance(fixed_pump, bool):
@@ -310,6 +312,8 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
     if fixed_pump:
         fixed = {1: (bc["Wtf"] - bc["Wt0"]) / tf}
     end_speed = min(bc["V0"], bc["Vf"])
+    if speed_min is None and (not pump_max or fixed_pump):
+        speed_min = 0.0
     if speed_min is None:
         from glidermpc.glider.steady import stall_speed
 

@@ -70,6 +70,8 @@ def real(name: str, value, lo=-math.inf, hi=math.inf, *, lo_open=False, hi_open=
     bad = (not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi))
     if bad:
         f = shown if shown is not None else (lambda x: x)
+        if lo == -math.inf and hi == math.inf:       # no range: "finite" is all there is to say
+            raise ValueError(f"{name} must be a finite number{' [' + unit + ']' if unit else ''}, got {f(v)!r}")
         raise ValueError(f"{name} must be a finite number "
                          f"{interval_text(f(lo), f(hi), lo_open, hi_open, unit)}, got {f(v)!r}")
     return v

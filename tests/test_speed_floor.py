@@ -83,14 +83,19 @@ def test_a_floor_outside_its_range_is_refused_naming_it(value):
     assert "\n" not in str(e.value)
 
 
-@pytest.mark.parametrize("value, code", [("0.9", 2), ("-1", 2), ("fast", 2)])
-def test_the_cli_refuses_a_bad_floor_in_one_line(value, code, capsys):
+@pytest.mark.parametrize("extra", [["--speed-min", "0.9"], ["--speed-min", "-1"], ["--speed-min", "fast"],
+                                   ["--speed-min", "nan"], ["--speed-min", "1e9"],
+                                   ["--speed-min", "0.7", "--vf", "0.5"],          # above an end speed
+                                   ["--speed-min", "0", "--model", "rigid-body"]])  # a point-mass flag
+def test_the_cli_refuses_a_bad_floor_in_one_line(extra, capsys, tmp_path):
     from glidermpc.cli import main
 
-    assert main(["pullup", "--speed-min", value]) == code
+    out = tmp_path / "p.json"
+    assert main(["pullup", *extra, "--json", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert "--speed-min" in err or "speed_min" in err
-    assert "Traceback" not in err and len(err.splitlines()) <= 2
+    assert "--speed-min" in err
+    assert "Traceback" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
 
 
 def test_every_start_called_converged_is_stationary():
@@ -109,3 +114,12 @@ def test_every_start_called_converged_is_stationary():
         again = solve_pullup(p, guess=(a.result.X, a.result.U), settings=plain, fly_out=False)
         assert again.status == "converged" and again.iterations <= 3, (a.start, again.iterations)
         assert again.cost == pytest.approx(a.cost, rel=1e-8), a.start
+
+
+@pytest.mark.parametrize("W, margin, name", [(float("nan"), STALL_MARGIN, "W"), (float("inf"), STALL_MARGIN, "W"),
+                                             (6.2, 0.0, "alpha_margin"), (6.2, -0.1, "alpha_margin"),
+                                             (6.2, 2.0, "alpha_margin")])
+def test_stall_speed_refuses_what_no_glide_can_carry(W, margin, name):
+    with pytest.raises(ValueError, match=name) as e:
+        stall_speed(_model(), W, margin)
+    assert "\n" not in str(e.value) and "finite finite" not in str(e.value)

@@ -326,15 +326,20 @@ def point_mass_problem(args):
     p = vehicle_params(args)
     Wt0 = _wt(args, "Wt0", "net_mass0_kg", p)
     Wtf = _wt(args, "Wtf", "net_massf_kg", p)
+    V0, Vf = _pick(args, "v0", REPORT_START["v0"]), _pick(args, "vf", REPORT_START["vf"])
+    speed_min = getattr(args, "speed_min", None)
+    if speed_min is not None and speed_min > min(V0, Vf):
+        raise ValueError(f"--speed-min {speed_min:g} m/s is above the end speeds: it must be at most "
+                         f"{min(V0, Vf):g} m/s (the smaller of --v0 {V0:g} and --vf {Vf:g})")
     return report_problem(
         tf=_pick(args, "tf", 30.0), r_alpha=_pick(args, "r_alpha", 100.0), r_u=_pick(args, "r_u", 100.0),
-        N=args.intervals, V0=_pick(args, "v0", REPORT_START["v0"]),
+        N=args.intervals, V0=V0,
         gamma0=math.radians(_pick(args, "gamma0_deg", REPORT_START["gamma0_deg"])), Wt0=Wt0,
-        Vf=_pick(args, "vf", REPORT_START["vf"]),
+        Vf=Vf,
         gammaf=math.radians(_pick(args, "gammaf_deg", REPORT_START["gammaf_deg"])), Wtf=Wtf,
         alpha_max=math.radians(args.alpha_max_deg) if args.alpha_max_deg else None,
         pump_max=float(U_from_pump_rate_ccps(args.pump_max_ccps)) if args.pump_max_ccps else None,
-        fixed_pump=bool(getattr(args, "fixed_pump", False)), params=p, speed_min=getattr(args, "speed_min", None))
+        fixed_pump=bool(getattr(args, "fixed_pump", False)), params=p, speed_min=speed_min)
 
 
 def add_rigid_body_problem_flags(p, shared=True, baseline=False):
@@ -397,7 +402,9 @@ def add_rigid_body_problem_flags(p, shared=True, baseline=False):
 
 
 def _reject(args, flags, model):
-    given = [flag for dest, flag in flags.items() if getattr(args, dest, None) not in (None, False)]
+    # by identity: a flag given as 0 is given (0.0 == False would let it pass unseen)
+    given = [flag for dest, flag in flags.items() if getattr(args, dest, None) is not None
+             and getattr(args, dest) is not False]
     if given:
         raise ValueError(f"{', '.join(given)} {'does' if len(given) == 1 else 'do'} not apply to --model {model}")
 

@@ -159,7 +159,7 @@ def stall_speed(model: Model, W: float, alpha_margin: float = STALL_MARGIN) -> f
     alpha_margin : float
         Largest |alpha| [rad] in (0, pi/2); default :data:`STALL_MARGIN`.
     """
-    W = real("W", W)
+    W = real("W", W, unit="N")
     alpha_margin = real("alpha_margin", alpha_margin, 0.0, math.pi / 2, lo_open=True, hi_open=True, unit="rad")
     return math.sqrt(abs(W) / steady_glide(model, 1.0, alpha_margin).W)
 

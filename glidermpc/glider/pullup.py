@@ -646,6 +646,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
 
     # round 1: every start in turn, each for the trial budget only (a single start runs to the end)
     attempts, solvers, held = [], {}, []
+    # an infeasible verdict, with no start converged, is the problem's (the penalty could not
+    # shrink the defects any more), not the start's: another start would only repeat it. Only an
+    # explicit multistart runs every start regardless
+    verdict_ends_the_run = not multistart or strategy == "auto"
+
+    def problem_infeasible():
+        return (verdict_ends_the_run and not any(b.converged for b in attempts)
+                and any(b.status == Status.INFEASIBLE.value for b in attempts))
+
     pause = MULTISTART_TRIAL_ITERATIONS if multistart else (TRIAL_ITERATIONS if len(names) > 1 else None)
     budget = None
     for name in names:
@@ -680,10 +689,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             report(a, f" (the trial budget; {s.defect_norm:.1e} defect)")
             continue
         report(a)
-        infeasible = s.status is Status.INFEASIBLE and (not multistart or strategy == "auto")
-        if infeasible or (not multistart and s.status is Status.CONVERGED):
-            # converged: done; infeasible: the verdict is the problem's (the penalty could not
-            # shrink the defects any more), not the start's: another start would only repeat it
+        if problem_infeasible() or (not multistart and s.status is Status.CONVERGED):
             break
     # round 2: the starts still running. multistart: the nearly feasible and cheapest first, each
     # only while it could beat the best converged; otherwise in the strategy's order until one converges
@@ -692,11 +698,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     for a in held:
         s = solvers[id(a)]
         best = min((b for b in attempts if b.converged), key=lambda b: b.cost, default=None)
-        infeasible = any(b.status == Status.INFEASIBLE.value for b in attempts)
         if multistart and best is not None and a.cost >= best.cost:
             why = f"cost {a.cost:.6g} above the best converged start's {best.cost:.6g}"
-        elif not multistart and (best is not None or infeasible):
-            why = f"start {best.start!r} converged" if best is not None else "the problem is infeasible"
+        elif not multistart and best is not None:
+            why = f"start {best.start!r} converged"
+        elif problem_infeasible():
+            why = "the problem is infeasible"
         else:
             t_a = time.perf_counter()
             with np.errstate(all="ignore"):

@@ -287,7 +287,7 @@ def report_problem(tf=30.0, r_alpha=100.0, r_u=100.0, N=100, V0=None, gamma0=Non
         and falls through a vertical flip, where the point-mass model is singular (gamma' has
         V in its denominator), and no optimum exists. With the pump unbounded the optimum
         stays above the end speeds (tf = 30-300 s), and the floor, inactive, would only cost
-        the QP: 29.5 against 14.5 ms for the report's case.
+        the QP: 69 interior-point iterations instead of 18 on the report's case.
     """
     tf = real("tf", tf, 0.0, MAX_TF, lo_open=True, unit="s")
     if not isinstance(fixed_pump, bool):

@@ -1,6 +1,7 @@
 """The default strategy over tf: cost, time and the starts it took (issue #15).
 
     python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300] [--multistart]
+        [--every-start]
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
@@ -8,12 +9,16 @@ is 30.77 s, with 20 cc/s 61.54 s: continuation then anchors just above that boun
 the status, cost, wall time, the strategy and each start's iterations (a continuation's: every
 step's, anchor first), and the fly-out's largest terminal error. ``--multistart`` also solves
 each case with ``strategy="multistart"`` (8 starts) and prints the default's cost over its.
+``--every-start`` runs each of multistart's 8 starts alone, to its own end, and prints the
+default's cost over the cheapest that converged: the evidence that the default's trial budgets
+and its rule for giving up a running start lose no branch those starts can reach.
 """
 import argparse
 import os
 import time
 
 from glidermpc import report_problem, solve_pullup
+from glidermpc.glider.pullup import STRATEGIES
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
 
@@ -22,9 +27,11 @@ def main():
     ap.add_argument("--pump-max-ccps", type=float, default=None, help="bound on |pump rate| [cc/s]")
     ap.add_argument("--tf", type=float, nargs="+", default=[30, 60, 90, 120, 200, 300], help="final times [s]")
     ap.add_argument("--multistart", action="store_true", help="compare each cost with multistart's")
+    ap.add_argument("--every-start", action="store_true",
+                    help="compare each cost with the cheapest of multistart's starts, each run alone to its end")
     args = ap.parse_args()
     pump = None if args.pump_max_ccps is None else U_from_pump_rate_ccps(args.pump_max_ccps)
-    solve_pullup(report_problem())
+    solve_pullup(report_problem(tf=61.0, pump_max=pump))     # the warm-up compiles the bounded paths too
     for tf in args.tf:
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
@@ -41,6 +48,18 @@ def main():
             m = solve_pullup(report_problem(tf=tf, pump_max=pump), strategy="multistart", fly_out=False)
             print(f"           multistart {m.status}  J {m.cost:.7f}  {time.perf_counter() - t0:5.2f} s  "
                   f"strategy {m.strategy}  default / multistart {r.cost / m.cost:.7f}", flush=True)
+        if args.every_start:
+            alone = {}
+            for name in STRATEGIES["multistart"]:
+                t0 = time.perf_counter()
+                a = solve_pullup(report_problem(tf=tf, pump_max=pump), strategy=name, fly_out=False)
+                alone[name] = (a.status, a.cost, time.perf_counter() - t0)
+            conv = {n: v for n, v in alone.items() if v[0] == "converged"}
+            cheapest = min(conv, key=lambda n: conv[n][1]) if conv else None
+            print("           alone: " + ", ".join(f"{n} {v[0]} {v[1]:.7f} {v[2]:.2f} s" for n, v in alone.items()))
+            if cheapest is not None:
+                print(f"           cheapest alone {conv[cheapest][1]:.7f} ({cheapest})  "
+                      f"default / cheapest alone {r.cost / conv[cheapest][1]:.7f}", flush=True)
 
 
 if __name__ == "__main__":

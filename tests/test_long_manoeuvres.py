@@ -115,10 +115,10 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
     assert r.cost == pytest.approx(min(converged), rel=1e-6)
 
 
-@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3457652), (150.0, 1.3327522), (300.0, 1.2602867)])
+@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3457652), (150.0, 1.2713482), (300.0, 1.2520827)])
 def test_bounded_pump_long_tf_costs(tf, cost):
     # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf; the
-    # continuation's every step converges, and the cheapest of the five starts is kept
+    # continuation's every step converges, and the cheapest of the four starts is kept
     from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -163,10 +163,11 @@ def test_transfer_without_a_bound_on_it_stretches_evenly():
     assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8518697), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])
 def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
-    # just above the bound, where the shaped start converges; measured costs, with the floor
+    # just above the bound, from the straight line (its constant pump is the bound's flat-out
+    # one) and converges there; measured costs, with the floor
     from glidermpc.glider.pullup import ANCHOR_RATE_FACTOR, rate_limit_time
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -176,6 +177,7 @@ def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     assert r.cost == pytest.approx(cost, rel=1e-6)
     steps = _continuation_attempt(r).steps
     assert steps[0]["tf"] == pytest.approx(ANCHOR_RATE_FACTOR * rate_limit_time(p))
+    assert steps[0]["start"] == "straight"
     assert all(s["status"] == "converged" for s in steps)
 
 

@@ -26,7 +26,7 @@ from glidermpc.ocp.status import Status
 
 __all__ = ["report_problem", "solve_pullup", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
            "STRATEGIES", "RIGID_STRATEGIES", "PUMP_BOUNDED_STARTS", "REPORT_BC", "RIGID_SCP_DEFAULTS",
-           "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings",
+           "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings", "HELD_START_MARGIN", "HELD_PUMP_ITERATIONS",
            "guess_for_shape", "LONG_TF", "ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
            "MULTISTART_TRIAL_ITERATIONS", "PULLUP_EDGES", "PullupEdges"]
 
@@ -53,6 +53,7 @@ STRATEGIES = {
     "multistart": ("dive-then-climb", "straight", "shallow-dive", "deep-dive", "light-first", "long-dive",
                    "continuation", "fixed-pump"),  # keep the best
 }
+STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name not in STRATEGIES})
 
 #: The starts of the default strategy where the pump's rate is bounded (point mass), run side
 #: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
@@ -64,7 +65,13 @@ STRATEGIES = {
 #: the next best 1.3223316).
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
-PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "light-first", "fixed-pump")
+PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "fixed-pump")
+
+#: Iterations of the held-pump solve behind the ``fixed-pump`` start [-]. Its iterate is only
+#: a guess: measured under pump bounds of 10-40 cc/s (tf 90-300 s), 15 iterations lead the
+#: freed solve to the same optima as 40 (or one 2e-4 cheaper) in half the time; beyond about
+#: 150 s the held problem is infeasible with the speed floor, and 200 iterations of it took 13-17 s.
+HELD_PUMP_ITERATIONS = 15
 
 #: Initial-guess strategies for the rigid body (:mod:`glidermpc.glider.guesses`): the starts each tries.
 RIGID_STRATEGIES = {
@@ -114,12 +121,19 @@ TRIAL_ITERATIONS = 40
 FEASIBLE_DEFECT = 1e-5
 
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
-#: after them goes on (to the settings' ``max_iterations``) only while its cost is below the best
-#: converged one's: it might still find a cheaper branch. The others are stopped and reported
+#: after them goes on (to the settings' ``max_iterations``) only while its cost is within
+#: :data:`HELD_START_MARGIN` of the best converged one's: it might still find a cheaper branch. The others are stopped and reported
 #: with the cost they had. Measured on the point mass over tf = 10-300 s (every start, 100
 #: iterations each): the starts that converge do so in 5-38 iterations; the ones that do not
 #: are then at 0.71-1.8, far above the best branch (0.34-0.41), and still crawling.
 MULTISTART_TRIAL_ITERATIONS = 40
+
+#: A start still running after the trial budget goes on while its cost is within this fraction
+#: of the best converged start's [-]. The cost of a running iterate still falls: under pump
+#: bounds (10-40 cc/s, tf 90-300 s) the starts that ended cheapest were 0.5-2.3 % above the
+#: best converged one at the trial budget (40 cc/s, tf 300 s: the held pump freed, 1.2815 at 40
+#: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost.
+HELD_START_MARGIN = 0.03
 
 #: Costs of two converged starts closer than this (relative) are the same branch.
 BRANCH_RTOL = 1e-6
@@ -418,6 +432,34 @@ def _advance(solver, iterations):
         solver.step()
 
 
+#: Iterations between the checks of :func:`_run_while_in_reach` [-].
+REACH_CHUNK = 10
+
+#: Scaled defect below which a running start's cost is taken as comparable with a converged
+#: one's [-] (further from feasibility the cost may still rise as the defects close).
+REACH_DEFECT = 1e-3
+
+
+def _run_while_in_reach(solver, best_cost):
+    """Run ``solver`` on while it could still reach ``best_cost``: at the fall of its cost over
+    its last :data:`REACH_CHUNK` iterations, kept up for the iterations it has left. Returns why
+    it was stopped, or None when it ended by itself (measured under pump bounds: a start that
+    ended 1.6 % above the best had fallen 0.03 % in 80 iterations, 1.6 s spent; the ones that
+    ended cheapest fell 0.5-2.3 % within 55-100)."""
+    while solver.status is Status.RUNNING:
+        before = float(solver.cost.value(solver.z))
+        _advance(solver, solver.counters.iterations + REACH_CHUNK)
+        if solver.status is not Status.RUNNING:
+            return None
+        now = float(solver.cost.value(solver.z))
+        left = solver.settings.max_iterations - solver.counters.iterations
+        reach = max(before - now, 0.0) * left / REACH_CHUNK
+        if solver.defect_norm <= REACH_DEFECT and now - best_cost > reach:
+            return (f"cost {now:.6g} falling {before - now:.2g} per {REACH_CHUNK} iterations could not "
+                    f"reach the best converged start's {best_cost:.6g} in the {left} left")
+    return None
+
+
 def _attempt(name, solver, time_s, steps):
     """The :class:`Attempt` of a start whose solve is ``solver`` (finished or paused)."""
     a = Attempt(name, solver.status.value, float(solver.cost.value(solver.z)), solver.counters.iterations,
@@ -487,7 +529,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
           found, with the starts that reached each, and ``result.message`` names them when
           there are several. Each start first gets :data:`MULTISTART_TRIAL_ITERATIONS`
           iterations; one still running then goes on to ``settings.max_iterations`` only while
-          its cost is below the best converged start's (it might find a cheaper branch), and
+          its cost is within :data:`HELD_START_MARGIN` of the best converged start's (it might
+          find a cheaper branch), and
           is otherwise stopped (``Attempt.stopped_early``, with the cost it had).
         * a shape name: that start alone.
     guess : tuple of ndarray, optional
@@ -585,7 +628,14 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         tr = MultipleShooting(max_substep=d["max_substep"][kind])
         anchor_disc = tr.discretize(anchor_problem)
         tried = []
-        for first in (n for n in _start_names(anchor_problem, "auto", table) if n != "continuation"):
+        firsts = [n for n in _start_names(anchor_problem, "auto", table) if n != "continuation"]
+        if anchor > ANCHOR_TF[kind] and "straight" in firsts:
+            # an anchor at the rate limit: the pump runs nearly flat out, which is the straight
+            # line's constant pump (10 cc/s, 126 s: 22 iterations, 0.15 s, where the shaped
+            # start took 83 to a dearer branch, 1.9 s)
+            firsts.remove("straight")
+            firsts.insert(0, "straight")
+        for first in firsts:
             try:
                 sa = run(anchor_problem, tr, anchor_disc, guess_for_shape(first, anchor_disc), d["max_iterations"])
             except (RuntimeError, ValueError) as exc:
@@ -613,10 +663,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         held = problem.replace(fixed_controls={**problem.fixed_controls,
                                                1: (problem.xf[2] - problem.x0[2]) / problem.tf})
         hd = transcription.discretize(held)
-        # a building block: it gets the trial budget when the start itself is a trial
-        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd), budget or pause)
-        if sh.status is not Status.CONVERGED:
-            raise RuntimeError(f"the held-pump problem did not converge ({sh.status.value} after "
+        # a building block: its iterate is the guess, converged or not (with a speed floor the
+        # held pump is infeasible beyond about tf = 150 s, yet its iterate leads to the cheapest
+        # branch found there)
+        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd),
+                 min(HELD_PUMP_ITERATIONS, budget or pause or HELD_PUMP_ITERATIONS))
+        if not np.all(np.isfinite(sh.z)):
+            raise RuntimeError(f"the held-pump problem diverged ({sh.status.value} after "
                                f"{sh.counters.iterations} iterations)")
         step = {"problem": "pump held", "tf": float(problem.tf), "N": problem.N, "status": sh.status.value,
                 "cost": float(sh.cost.value(sh.z)), "iterations": sh.counters.iterations}
@@ -692,13 +745,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if problem_infeasible() or (not multistart and s.status is Status.CONVERGED):
             break
     # round 2: the starts still running. multistart: the nearly feasible and cheapest first, each
-    # only while it could beat the best converged; otherwise in the strategy's order until one converges
+    # only while it could still beat the best converged; otherwise in the strategy's order until one converges
     if multistart:
         held.sort(key=lambda a: (solvers[id(a)].defect_norm > 1e-3, a.cost))
     for a in held:
         s = solvers[id(a)]
         best = min((b for b in attempts if b.converged), key=lambda b: b.cost, default=None)
-        if multistart and best is not None and a.cost >= best.cost:
+        if multistart and best is not None and a.cost >= best.cost * (1.0 + HELD_START_MARGIN):
             why = f"cost {a.cost:.6g} above the best converged start's {best.cost:.6g}"
         elif not multistart and best is not None:
             why = f"start {best.start!r} converged"
@@ -706,13 +759,18 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             why = "the problem is infeasible"
         else:
             t_a = time.perf_counter()
+            why = None
             with np.errstate(all="ignore"):
-                s.run()
+                if multistart and best is not None:
+                    why = _run_while_in_reach(s, best.cost)
+                else:
+                    s.run()
             _update_attempt(a, s, time.perf_counter() - t_a)
-            report(a, " (continued past the trial budget)")
-            continue
+            if why is None:
+                report(a, " (continued past the trial budget)")
+                continue
         a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
-        a.message = f"stopped after the trial budget of {a.iterations} iterations: {why} (defect {s.defect_norm:.1e})"
+        a.message = f"stopped after {a.iterations} iterations: {why} (defect {s.defect_norm:.1e})"
         if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
             a.steps[-1]["status"] = a.status
         report(a, f" (stopped: {why})")

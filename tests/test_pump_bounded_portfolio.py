@@ -1,0 +1,87 @@
+"""The default strategy's starts under a bounded pump rate: what each contributes, and when a
+running start is given up (glidermpc.glider.pullup)."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from glidermpc.glider.pullup import (HELD_PUMP_ITERATIONS, PUMP_BOUNDED_STARTS, REACH_CHUNK, _run_while_in_reach,
+                                     report_problem, solve_pullup)
+from glidermpc.glider.units import U_from_pump_rate_ccps, pump_rate_ccps_from_U
+from glidermpc.ocp.status import Status
+
+
+def test_the_held_pump_leads_to_a_cheaper_branch_even_where_it_cannot_be_flown():
+    # 40 cc/s, tf = 150 s: with the speed floor a pump held at its constant rate cannot keep the
+    # glider flying (the held problem is infeasible), yet its iterate, freed, converges on a
+    # branch 4.6 % cheaper than the shaped start's
+    p = report_problem(tf=150.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p)
+    assert r.status == "converged" and r.strategy == "fixed-pump"
+    held = next(a for a in r.attempts if a.start == "fixed-pump").steps[0]
+    assert held["problem"] == "pump held" and held["status"] != "converged"
+    assert held["iterations"] == HELD_PUMP_ITERATIONS
+    shaped = solve_pullup(p, strategy="dive-then-climb", fly_out=False)
+    assert shaped.status == "converged"
+    assert r.cost < 0.97 * shaped.cost
+    # what was kept is flyable: the pump within its rate, the speed on or above the floor, and
+    # the schedule, flown again, ends where it should
+    assert np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
+    assert r.X[:, 0].min() >= p.x_lo[0] * (1 - 1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+
+
+class _Crawl:
+    """A stand-in for a running SCP solver whose cost falls by ``fall`` per iteration."""
+
+    def __init__(self, cost, fall, converge_at, max_iterations=200, defect=1e-9):
+        self.z = np.zeros(1)
+        self._cost, self.fall, self.converge_at = cost, fall, converge_at
+        self.status = Status.RUNNING
+        self.counters = SimpleNamespace(iterations=40)
+        self.settings = SimpleNamespace(max_iterations=max_iterations)
+        self.defect_norm = defect
+        self.cost = SimpleNamespace(value=lambda z: self._cost)
+
+    def step(self):
+        self.counters.iterations += 1
+        self._cost -= self.fall
+        if self.counters.iterations >= self.converge_at:
+            self.status = Status.CONVERGED
+
+
+def test_a_start_that_cannot_reach_the_best_at_its_rate_is_stopped():
+    # 1.6 % above the best, falling 1e-5 an iteration: 160 iterations left reach 0.0016 of 0.05
+    s = _Crawl(cost=3.15, fall=1e-5, converge_at=150)
+    why = _run_while_in_reach(s, best_cost=3.10)
+    assert s.status is Status.RUNNING and s.counters.iterations == 40 + REACH_CHUNK
+    assert "could not reach" in why and "3.1" in why
+
+
+def test_a_start_falling_fast_enough_runs_to_its_end():
+    # 2.3 % above, falling 6e-4 an iteration: it might end cheaper, so it runs on
+    s = _Crawl(cost=1.2815, fall=6e-4, converge_at=94)
+    assert _run_while_in_reach(s, best_cost=1.2603) is None
+    assert s.status is Status.CONVERGED and s.counters.iterations == 94
+
+
+def test_a_start_far_from_feasible_is_not_judged_by_its_cost():
+    # its cost may still rise as the defects close: only a nearly feasible start is compared
+    s = _Crawl(cost=5.0, fall=0.0, converge_at=120, defect=1e-2)
+    assert _run_while_in_reach(s, best_cost=1.0) is None
+    assert s.status is Status.CONVERGED
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ccps, tf", [(40.0, 300.0), (20.0, 100.0)])
+def test_the_default_is_no_dearer_than_any_of_its_starts_run_to_the_end(ccps, tf):
+    # the default gives each start a trial budget and runs on only those that could still win;
+    # each start run alone to its end must find nothing cheaper
+    p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(ccps))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged"
+    for name in PUMP_BOUNDED_STARTS:
+        alone = solve_pullup(p, strategy=name, fly_out=False)
+        if alone.status == "converged":
+            assert r.cost <= alone.cost * (1 + 1e-6), name

@@ -188,12 +188,14 @@ def _one_line(exc) -> str:
 
 def _one_shot(args) -> bool:
     """Whether the command is one short solve (then numba's start-up would not pay back): a
-    one-shot command, unless it asks for the compiled method or for every start (--multistart:
-    some ten solves), or poses a point mass whose pump rate is bounded, where the default runs
-    five starts (40 cc/s, tf = 90 s: 11.1 s on numpy alone, 3.0 s compiled)."""
-    many = getattr(args, "multistart", False) or getattr(args, "strategy", None) == "multistart"
-    many = many or (getattr(args, "model", "point-mass") == "point-mass" and bool(getattr(args, "pump_max_ccps", None))
-                    and not getattr(args, "fixed_pump", False) and getattr(args, "strategy", None) in (None, "auto"))
+    one-shot command, unless it asks for the compiled method or its strategy runs several
+    starts (--multistart; a point mass whose pump rate is bounded: 40 cc/s, tf = 90 s took
+    11.1 s on numpy alone, 3.0 s compiled)."""
+    from glidermpc.glider.start_rule import keeps_the_cheapest
+
+    strategy = "multistart" if getattr(args, "multistart", False) else (getattr(args, "strategy", None) or "auto")
+    many = keeps_the_cheapest(strategy, getattr(args, "model", "point-mass") == "point-mass",
+                              bool(getattr(args, "pump_max_ccps", None)), getattr(args, "fixed_pump", False))
     return args.command in ONE_SHOT_COMMANDS and getattr(args, "solver", None) != "ipm" and not many
 
 

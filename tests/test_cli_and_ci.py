@@ -337,8 +337,26 @@ def test_simulate_vehicle_flag_replaces_the_scenario_vehicle(capsys):
     assert "no-such-vehicle" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv", [["pullup"], ["pullup", "--pump-max-ccps", "40"],
+                                  ["pullup", "--pump-max-ccps", "40", "--strategy", "straight"],
+                                  ["pullup", "--pump-max-ccps", "40", "--fixed-pump"],
+                                  ["pullup", "--pump-max-ccps", "40", "--model", "rigid-body"],
+                                  ["pullup", "--multistart"], ["pullup", "--model", "rigid-body", "--multistart"]])
+def test_the_cli_and_the_library_agree_on_which_pullups_run_several_starts(argv):
+    # the CLI decides on the flags before numpy loads; solve_pullup on the problem they pose
+    from glidermpc.cli import _one_shot, _parser
+    from glidermpc.commands._args import problem_from_args
+    from glidermpc.commands.pullup import _strategy
+    from glidermpc.glider.pullup import _keeps_the_cheapest
+
+    args = _parser(argv).parse_args(argv)
+    problem = problem_from_args(args)
+    several = _keeps_the_cheapest(problem, _strategy(args, args.model == "rigid-body"))
+    assert _one_shot(args) is not several
+
+
 def test_a_pump_bounded_point_mass_pullup_runs_the_compiled_engine():
-    # its default runs five starts: numba's start-up pays back (40 cc/s, tf 90 s: 3.0 s, 11.1 s
+    # its default runs four starts: numba's start-up pays back (40 cc/s, tf 90 s: 3.0 s, 11.1 s
     # on numpy alone); one start stays on numpy
     from glidermpc.cli import _one_shot, _parser
 

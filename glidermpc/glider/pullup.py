@@ -16,6 +16,7 @@ from glidermpc.checks import real
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.models import PointMassModel, RigidBodyModel, WithPosition
 from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
+from glidermpc.glider.start_rule import keeps_the_cheapest
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES
@@ -479,10 +480,8 @@ def _update_attempt(a, solver, time_s):
 def _keeps_the_cheapest(problem, strategy) -> bool:
     """Whether ``strategy`` runs its starts side by side and keeps the cheapest converged one
     (multistart; auto on a point mass whose pump rate is bounded) instead of the first."""
-    if strategy == "multistart":
-        return True
-    return (strategy == "auto" and isinstance(problem.model, PointMassModel) and 1 not in problem.fixed_controls
-            and rate_limit_time(problem) > 0)
+    return keeps_the_cheapest(strategy, isinstance(problem.model, PointMassModel), rate_limit_time(problem) > 0,
+                              1 in problem.fixed_controls)
 
 
 def _start_names(problem, strategy, table):

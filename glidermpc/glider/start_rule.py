@@ -1,0 +1,29 @@
+"""Which pull-ups run their starts side by side and keep the cheapest: one rule on plain values.
+
+The CLI asks it before numpy is imported (such a solve runs several starts, and pays for the
+compiled engine); :func:`glidermpc.glider.pullup.solve_pullup` asks it of a built problem.
+"""
+from __future__ import annotations
+
+__all__ = ["keeps_the_cheapest"]
+
+
+def keeps_the_cheapest(strategy: str, point_mass: bool, pump_rate_bounded: bool, pump_held: bool) -> bool:
+    """Whether ``strategy`` runs several starts and keeps the cheapest converged one, instead
+    of the first that converges.
+
+    Parameters
+    ----------
+    strategy : str
+        The strategy's name; ``multistart`` always does, ``auto`` on a point mass whose free
+        pump has a bounded rate (its optimum is bang-bang arcs with several local optima).
+    point_mass : bool
+        The 3-state model.
+    pump_rate_bounded : bool
+        The pump's rate has a finite bound.
+    pump_held : bool
+        The pump is held at its constant rate (then there is no pump arc to time).
+    """
+    if strategy == "multistart":
+        return True
+    return strategy == "auto" and point_mass and pump_rate_bounded and not pump_held

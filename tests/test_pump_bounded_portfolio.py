@@ -66,6 +66,13 @@ def test_a_start_falling_fast_enough_runs_to_its_end():
     assert s.status is Status.CONVERGED and s.counters.iterations == 94
 
 
+def test_a_trial_in_reach_pauses_at_its_budget():
+    # round 1 judges a trial the same way but stops it at the trial budget, still running
+    s = _Crawl(cost=1.30, fall=1e-3, converge_at=150)
+    assert _run_while_in_reach(s, best_cost=1.26, until=47) is None
+    assert s.status is Status.RUNNING and s.counters.iterations == 47
+
+
 def test_a_start_far_from_feasible_is_not_judged_by_its_cost():
     # its cost may still rise as the defects close: only a nearly feasible start is compared
     s = _Crawl(cost=5.0, fall=0.0, converge_at=120, defect=1e-2)
@@ -74,7 +81,7 @@ def test_a_start_far_from_feasible_is_not_judged_by_its_cost():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("ccps, tf", [(40.0, 300.0), (20.0, 100.0)])
+@pytest.mark.parametrize("ccps, tf", [(40.0, 300.0), (20.0, 100.0), (20.0, 300.0)])
 def test_the_default_is_no_dearer_than_any_of_its_starts_run_to_the_end(ccps, tf):
     # the default gives each start a trial budget and runs on only those that could still win;
     # each start run alone to its end must find nothing cheaper

@@ -441,24 +441,34 @@ REACH_CHUNK = 10
 REACH_DEFECT = 1e-3
 
 
-def _run_while_in_reach(solver, best_cost):
-    """Run ``solver`` on while it could still reach ``best_cost``: at the fall of its cost over
-    its last :data:`REACH_CHUNK` iterations, kept up for the iterations it has left. Returns why
-    it was stopped, or None when it ended by itself (measured under pump bounds: a start that
-    ended 1.6 % above the best had fallen 0.03 % in 80 iterations, 1.6 s spent; the ones that
-    ended cheapest fell 0.5-2.3 % within 55-100)."""
-    while solver.status is Status.RUNNING:
-        before = float(solver.cost.value(solver.z))
-        _advance(solver, solver.counters.iterations + REACH_CHUNK)
+def _run_while_in_reach(solver, best_cost, until=None):
+    """Run ``solver`` on, to ``until`` iterations (default its end), while it could still reach
+    ``best_cost``: at the fall of its cost over its last :data:`REACH_CHUNK` iterations, kept
+    up for the iterations it has left. Returns why it was stopped, or None (it ended by itself
+    or reached ``until``). Measured under pump bounds: a start that ended 1.6 % above the best
+    had fallen 0.03 % in 80 iterations, 1.6 s spent; the ones that ended cheapest fell 0.5-2.3 %
+    within 55-100."""
+    until = solver.settings.max_iterations if until is None else until
+    while solver.status is Status.RUNNING and solver.counters.iterations < until:
+        before, done = float(solver.cost.value(solver.z)), solver.counters.iterations
+        _advance(solver, min(until, done + REACH_CHUNK))
         if solver.status is not Status.RUNNING:
             return None
-        now = float(solver.cost.value(solver.z))
+        now, done = float(solver.cost.value(solver.z)), solver.counters.iterations - done
         left = solver.settings.max_iterations - solver.counters.iterations
-        reach = max(before - now, 0.0) * left / REACH_CHUNK
+        reach = max(before - now, 0.0) * left / done
         if solver.defect_norm <= REACH_DEFECT and now - best_cost > reach:
-            return (f"cost {now:.6g} falling {before - now:.2g} per {REACH_CHUNK} iterations could not "
+            return (f"cost {now:.6g} falling {before - now:.2g} in {done} iterations could not "
                     f"reach the best converged start's {best_cost:.6g} in the {left} left")
     return None
+
+
+def _give_up(a, solver, why):
+    """Mark the attempt ``a`` of a still running ``solver`` as stopped early, for ``why``."""
+    a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
+    a.message = f"stopped after {a.iterations} iterations: {why} (defect {solver.defect_norm:.1e})"
+    if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
+        a.steps[-1]["status"] = a.status
 
 
 def _attempt(name, solver, time_s, steps):
@@ -610,9 +620,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         st = settings if budget is None else dataclasses.replace(
             settings, max_iterations=min(settings.max_iterations, budget))
         s = SCPSolver(prob, g, transcription=tr, solver=solver, settings=st, discretization=dsc)
+        best = min((a.cost for a in attempts if a.converged), default=None)
         with np.errstate(all="ignore"):      # a start that diverges overflows; its status says so
             if pause is None:
                 s.run()
+            elif multistart and prob is problem and best is not None:
+                # a start's trial on the problem itself, once another has converged
+                why = _run_while_in_reach(s, best, pause)
+                if why is not None:
+                    given_up[id(s)] = why
             else:
                 _advance(s, pause)
         return s
@@ -698,6 +714,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
 
     # round 1: every start in turn, each for the trial budget only (a single start runs to the end)
     attempts, solvers, held = [], {}, []
+    given_up = {}            # id of a trial's solver: why it was stopped before its budget ran out
     # an infeasible verdict, with no start converged, is the problem's (the penalty could not
     # shrink the defects any more), not the start's: another start would only repeat it. Only an
     # explicit multistart runs every start regardless
@@ -736,6 +753,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         a = _attempt(name, s, time.perf_counter() - t_a, steps)
         attempts.append(a)
         solvers[id(a)] = s
+        if s.status is Status.RUNNING and id(s) in given_up:
+            _give_up(a, s, given_up[id(s)])
+            report(a, f" (stopped: {given_up[id(s)]})")
+            continue
         if s.status is Status.RUNNING:
             held.append(a)
             report(a, f" (the trial budget; {s.defect_norm:.1e} defect)")
@@ -768,10 +789,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             if why is None:
                 report(a, " (continued past the trial budget)")
                 continue
-        a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
-        a.message = f"stopped after {a.iterations} iterations: {why} (defect {s.defect_norm:.1e})"
-        if a.steps and a.steps[-1].get("status") == Status.RUNNING.value:
-            a.steps[-1]["status"] = a.status
+        _give_up(a, s, why)
         report(a, f" (stopped: {why})")
     if not solvers:
         raise RuntimeError(f"no initial guess could be built: {[a.to_dict() for a in attempts]}")

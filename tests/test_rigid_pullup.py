@@ -247,3 +247,47 @@ def test_bad_baseline_and_types_raise():
         rigid_body_problem(params="slocum")
     with pytest.raises(ValueError, match="strategy"):
         solve_pullup(prob, strategy="dive-then-climb")
+
+
+def test_the_rigid_body_keeps_its_stall_margin_by_default():
+    # at tf = 300 s the optimum slows and flies past 7 deg; by default the margin holds, at a cost
+    from glidermpc.glider.steady import STALL_MARGIN
+
+    p = rigid_body_problem(tf=300.0)
+    assert p.x_hi[1] == pytest.approx(STALL_MARGIN) and p.x_lo[1] == pytest.approx(-STALL_MARGIN)
+    r = solve_pullup(p, fly_out=False)
+    free = solve_pullup(rigid_body_problem(tf=300.0, alpha_max=0.0), fly_out=False)
+    assert r.status == "converged" and free.status == "converged"
+    assert np.abs(r.X[:, 1]).max() <= STALL_MARGIN * (1 + 1e-6)
+    assert np.abs(free.X[:, 1]).max() > 1.2 * STALL_MARGIN
+    assert r.cost > free.cost
+
+
+def test_the_stall_margin_is_no_default_where_an_end_glide_flies_beyond_it():
+    p = rigid_body_problem(alpha0=math.radians(8.0), alphaf=math.radians(-8.0))
+    assert np.all(np.isinf(p.x_hi[1])) and np.all(np.isinf(p.x_lo[1]))
+    with pytest.raises(ValueError, match="alpha_max must contain"):
+        rigid_body_problem(alpha0=math.radians(8.0), alpha_max=math.radians(7.0))
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), math.pi / 2])
+def test_a_stall_margin_outside_its_range_is_refused_naming_it(value):
+    with pytest.raises(ValueError, match="alpha_max") as e:
+        rigid_body_problem(alpha_max=value)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.slow
+def test_a_slow_pump_at_long_tf_converges_within_the_stall_margin():
+    # 10 cc/s at tf = 300 s: without the margin the optimum flies at 10.5 deg and the default
+    # strategy stopped after 100 iterations; with it, converged on 7 deg
+    from glidermpc.glider.steady import STALL_MARGIN
+    from glidermpc.glider.units import UW_from_pump_rate_ccps
+
+    bound = UW_from_pump_rate_ccps(10.0)
+    r = solve_pullup(rigid_body_problem(tf=300.0, free_pump=True, pump_rate_max=bound))
+    assert r.status == "converged"
+    assert np.abs(r.X[:, 1]).max() <= STALL_MARGIN * (1 + 1e-6)
+    assert np.abs(r.control_at(r.t)[:, 1]).max() <= bound * (1 + 1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6

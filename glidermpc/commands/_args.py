@@ -281,7 +281,8 @@ def add_point_mass_problem_flags(p):
                                      why="10% of the 50 kg vehicle"),
          "final net buoyancy mass [kg] (default -0.632)", default=None)
     _add(p, "--alpha-max-deg", number("--alpha-max-deg", 0.0, ALPHA_RANGE_DEG[1], lo_open=True, unit="deg",
-                                      why="the lift is linear to about 15 deg"), "bound on |alpha| [deg]")
+                                      why="the lift is linear to about 15 deg"),
+         "bound on |alpha| [deg] (rigid body: default the 7 deg stall margin)")
     _add(p, "--pump-max-ccps", number("--pump-max-ccps", *PUMP_RANGE_CCPS, lo_open=True, unit="cc/s",
                                       why="a Slocum shallow pump gives about 40 cc/s"),
          "bound on |pump rate| [cc/s] (a Slocum shallow pump: 40)")
@@ -370,7 +371,7 @@ def add_rigid_body_problem_flags(p, shared=True, baseline=False):
         _add(p, "--vf", _speed("--vf"), "speed of the final steady glide [m/s] (default --v0)", default=None)
         if not baseline:
             _add(p, "--alpha-max-deg", number("--alpha-max-deg", 0.0, ALPHA_RANGE_DEG[1], lo_open=True,
-                                              unit="deg"), "bound on |alpha| [deg]")
+                                              unit="deg"), "bound on |alpha| [deg] (default the 7 deg stall margin)")
             _add(p, "--pump-max-ccps", number("--pump-max-ccps", *PUMP_RANGE_CCPS, lo_open=True, unit="cc/s"),
                  "bound on |pump rate| [cc/s]")
         p.set_defaults(model="rigid-body")

@@ -139,7 +139,13 @@ def rigid_body_problem(tf=60.0, r_x=1.0, r_u=None, N=100, V=0.77, alpha0=math.ra
     xcm_rate_max : float, optional
         Bound on |UX| [m/s], > 0 (battery speed).
     alpha_max : float, optional
-        Bound on |alpha| [rad] in (0, pi/2), a state bound (stall margin).
+        Bound on |alpha| [rad] in [0, pi/2), a state bound; 0 for none. Default the stall
+        margin (:data:`~glidermpc.glider.steady.STALL_MARGIN`, 7 deg) where both end glides fly
+        within it, otherwise none. The report poses the pull-up "while maintaining forward
+        flight"; on its own the optimum slows and flies past the margin as tf grows (9.0 deg at
+        tf = 300 s, 10.5 deg with a 10 cc/s pump, which then did not converge in 100
+        iterations), while at the report's tf = 60 s it stays at 5.2 deg and the bound changes
+        nothing but the solve's time (0.12 to 0.24 s).
     pump_rate_max : float, optional
         Bound on |UW| [N/s], > 0. With the pump fixed, the constant rate must respect it.
     w_bounds : tuple of float, optional
@@ -191,8 +197,13 @@ def rigid_body_problem(tf=60.0, r_x=1.0, r_u=None, N=100, V=0.77, alpha0=math.ra
     x_hi = np.full(6, np.inf)
     u_lo = np.full(2, -np.inf)
     u_hi = np.full(2, np.inf)
-    if alpha_max is not None:
-        a = real("alpha_max", alpha_max, 0.0, math.pi / 2, lo_open=True, hi_open=True, unit="rad")
+    if alpha_max is None:
+        from glidermpc.glider.steady import STALL_MARGIN
+
+        ends_within = max(abs(x0[1]), abs(xf[1])) <= STALL_MARGIN
+        alpha_max = STALL_MARGIN if ends_within else 0.0
+    a = real("alpha_max", alpha_max, 0.0, math.pi / 2, hi_open=True, unit="rad")
+    if a > 0.0:
         x_lo[1], x_hi[1] = -a, a
     if xcm_bounds is not None:
         x_lo[5], x_hi[5] = _pair("xcm_bounds", xcm_bounds, "m")

@@ -126,7 +126,11 @@ def test_bounded_pump_long_tf_costs(tf, cost):
     assert r.status == "converged"
     assert r.cost == pytest.approx(cost, rel=1e-6)
     assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
-    assert all(s["status"] == "converged" for s in _continuation_attempt(r).steps)
+    # every step of the walk converges; the last, on the problem itself, may be given up once
+    # it could not reach the cheapest start's cost
+    cont = _continuation_attempt(r)
+    assert all(s["status"] == "converged" for s in cont.steps[:-1])
+    assert cont.converged or (cont.stopped_early and "could not reach" in cont.message)
 
 
 def test_transfer_keeps_the_arc_where_the_pump_sits_on_its_bound():

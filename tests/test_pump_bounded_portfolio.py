@@ -44,19 +44,24 @@ class _Crawl:
         self.defect_norm = defect
         self.cost = SimpleNamespace(value=lambda z: self._cost)
 
+        self.history = [SimpleNamespace(iteration=k, cost=cost + (40 - k) * fall) for k in range(1, 41)]
+
     def step(self):
         self.counters.iterations += 1
         self._cost -= self.fall
+        self.history.append(SimpleNamespace(iteration=self.counters.iterations, cost=self._cost))
         if self.counters.iterations >= self.converge_at:
             self.status = Status.CONVERGED
 
 
 def test_a_start_that_cannot_reach_the_best_at_its_rate_is_stopped():
     # 1.6 % above the best, falling 1e-5 an iteration: 160 iterations left reach 0.0016 of 0.05
+    # (judged at once, on its last REACH_CHUNK iterations' history)
     s = _Crawl(cost=3.15, fall=1e-5, converge_at=150)
     why = _run_while_in_reach(s, best_cost=3.10)
-    assert s.status is Status.RUNNING and s.counters.iterations == 40 + REACH_CHUNK
+    assert s.status is Status.RUNNING and s.counters.iterations == 40
     assert "could not reach" in why and "3.1" in why
+    assert REACH_CHUNK == 10
 
 
 def test_a_start_falling_fast_enough_runs_to_its_end():

@@ -69,7 +69,12 @@ def test_the_pump_bounded_default_keeps_the_cheapest_of_its_starts():
     r = solve_pullup(report_problem(tf=61.0, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
     assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
     converged = [a for a in r.attempts if a.converged]
-    assert len(converged) >= 2
+    assert converged
+    # a start not converged was given up for a reason, at a cost above the kept one's
+    for a in r.attempts:
+        if not a.converged:
+            assert a.stopped_early and ("could not reach" in a.message or "above the best" in a.message)
+            assert a.cost > r.cost
     # the kept start is the first in order on the cheapest branch (its starts agree to BRANCH_RTOL)
     assert r.cost == pytest.approx(min(a.cost for a in converged), rel=BRANCH_RTOL)
     assert r.strategy in [a.start for a in converged if a.cost <= r.cost * (1 + BRANCH_RTOL)]

@@ -133,7 +133,9 @@ MULTISTART_TRIAL_ITERATIONS = 40
 #: of the best converged start's [-]. The cost of a running iterate still falls: under pump
 #: bounds (10-40 cc/s, tf 90-300 s) the starts that ended cheapest were 0.5-2.3 % above the
 #: best converged one at the trial budget (40 cc/s, tf 300 s: the held pump freed, 1.2815 at 40
-#: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost.
+#: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost. Without
+#: the margin (the fall alone judging) the straight line at 40 cc/s, tf = 120 s, 49 % above at 40
+#: iterations, ends 0.44 % below the kept branch, but 16 cases took 35.4 s instead of 23.7 s.
 HELD_START_MARGIN = 0.03
 
 #: Costs of two converged starts closer than this (relative) are the same branch.
@@ -441,25 +443,40 @@ REACH_CHUNK = 10
 REACH_DEFECT = 1e-3
 
 
+def _out_of_reach(solver, best_cost):
+    """Why a running ``solver`` could not reach ``best_cost``, or None: at the fall of its cost
+    over its last :data:`REACH_CHUNK` iterations (from its history), kept up for the iterations
+    it has left, it would still end above. Only a nearly feasible start is judged (to
+    :data:`REACH_DEFECT`): further out its cost may rise as the defects close."""
+    history = solver.history
+    if solver.defect_norm > REACH_DEFECT or len(history) < 2:
+        return None
+    now = float(solver.cost.value(solver.z))
+    then = history[max(0, len(history) - 1 - REACH_CHUNK)]
+    done = history[-1].iteration - then.iteration
+    left = solver.settings.max_iterations - solver.counters.iterations
+    fall = max(then.cost - now, 0.0)
+    if now - best_cost > fall * left / max(done, 1):
+        return (f"cost {now:.6g} falling {fall:.2g} in {done} iterations could not reach the best "
+                f"converged start's {best_cost:.6g} in the {left} left")
+    return None
+
+
 def _run_while_in_reach(solver, best_cost, until=None):
     """Run ``solver`` on, to ``until`` iterations (default its end), while it could still reach
-    ``best_cost``: at the fall of its cost over its last :data:`REACH_CHUNK` iterations, kept
-    up for the iterations it has left. Returns why it was stopped, or None (it ended by itself
-    or reached ``until``). Measured under pump bounds: a start that ended 1.6 % above the best
-    had fallen 0.03 % in 80 iterations, 1.6 s spent; the ones that ended cheapest fell 0.5-2.3 %
-    within 55-100."""
+    ``best_cost`` (:func:`_out_of_reach`, judged every :data:`REACH_CHUNK` iterations). Returns
+    why it was stopped, or None (it ended by itself or reached ``until``). Measured under pump
+    bounds: a start that ended 1.6 % above the best had fallen 0.03 % in 80 iterations, 1.6 s
+    spent; the straight line at 40 cc/s and tf = 120 s, 49 % above the best after 40
+    iterations, ended 0.44 % below it."""
     until = solver.settings.max_iterations if until is None else until
     while solver.status is Status.RUNNING and solver.counters.iterations < until:
-        before, done = float(solver.cost.value(solver.z)), solver.counters.iterations
-        _advance(solver, min(until, done + REACH_CHUNK))
-        if solver.status is not Status.RUNNING:
-            return None
-        now, done = float(solver.cost.value(solver.z)), solver.counters.iterations - done
-        left = solver.settings.max_iterations - solver.counters.iterations
-        reach = max(before - now, 0.0) * left / done
-        if solver.defect_norm <= REACH_DEFECT and now - best_cost > reach:
-            return (f"cost {now:.6g} falling {before - now:.2g} in {done} iterations could not "
-                    f"reach the best converged start's {best_cost:.6g} in the {left} left")
+        why = _out_of_reach(solver, best_cost)
+        if why is not None:
+            return why
+        _advance(solver, min(until, solver.counters.iterations + REACH_CHUNK))
+    if solver.status is Status.RUNNING:
+        return _out_of_reach(solver, best_cost)
     return None
 
 
@@ -530,7 +547,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
           already feasible then, to :data:`FEASIBLE_DEFECT`, is finished first); when none has,
           they go on in the same order until one converges. Beyond :data:`LONG_TF`
           continuation comes first. On a point mass whose pump rate is bounded, the starts of
-          :data:`PUMP_BOUNDED_STARTS` run as in ``multistart``, keeping the cheapest converged.
+          :data:`PUMP_BOUNDED_STARTS` run as in ``multistart``, keeping the cheapest converged;
+          once one has converged, a start still running is given up as soon as, at its last
+          :data:`REACH_CHUNK` iterations' fall, it could not reach that cost in the iterations
+          it has left (``Attempt.stopped_early``, with the reason in its message).
         * ``continuation``: solve at :data:`ANCHOR_TF` and walk tf to the problem's
           (:mod:`glidermpc.glider.continuation`).
         * ``multistart``: every start of the table (8 structurally different ones), keeping
@@ -614,6 +634,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
     kind = type(problem.model).__name__
     multistart = guess is None and _keeps_the_cheapest(problem, strategy)
+    # the default gives up a running start once it could not reach the best converged one;
+    # an explicit multistart runs each to where it converges, to report every branch it finds
+    gives_up_early = multistart and strategy == "auto"
 
     def run(prob, tr, dsc, g, budget=None, pause=None):
         """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
@@ -624,7 +647,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         with np.errstate(all="ignore"):      # a start that diverges overflows; its status says so
             if pause is None:
                 s.run()
-            elif multistart and prob is problem and best is not None:
+            elif gives_up_early and prob is problem and best is not None:
                 # a start's trial on the problem itself, once another has converged
                 why = _run_while_in_reach(s, best, pause)
                 if why is not None:
@@ -781,7 +804,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             t_a = time.perf_counter()
             why = None
             with np.errstate(all="ignore"):
-                if multistart and best is not None:
+                if gives_up_early and best is not None:
                     why = _run_while_in_reach(s, best.cost)
                 else:
                     s.run()

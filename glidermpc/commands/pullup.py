@@ -203,7 +203,7 @@ def _print_attempts(sched):
         if branch is not None:
             note = f"{branch + 1}" + (" (kept)" if a["shape"] == sched.strategy else "")
         elif a.get("stopped_early"):
-            note = "- (stopped after its first round)"
+            note = "- (stopped, below)"
         elif str(a["status"]) == "guess_failed":
             note = f"- ({a.get('message', '')})"
         else:
@@ -212,9 +212,9 @@ def _print_attempts(sched):
         cost_text = f"{cost:12.6g}" if math.isfinite(cost) else f"{'-':>12}"
         print(f"  {a['shape']:<16} {str(a['status']):<15} {cost_text} {a['iterations']:>10d} "
               f"{a.get('time_s', float('nan')):7.2f}  {note}")
-    if any(a.get("stopped_early") for a in attempts):
-        print("            stopped: still running after its first round (40 iterations) when another start had "
-              "converged (--multistart: at a lower cost)")
+    for a in attempts:
+        if a.get("stopped_early"):
+            print(f"  {a['shape']:<16} {a.get('message', 'stopped early')}")
     if len(found) > 1:
         print("branches    " + "; ".join(f"{k + 1}: J = {b['cost']:.6g} ({', '.join(b['starts'])})"
                                        for k, b in enumerate(found)))

@@ -123,10 +123,11 @@ FEASIBLE_DEFECT = 1e-5
 
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
 #: after them goes on (to the settings' ``max_iterations``) only while its cost is within
-#: :data:`HELD_START_MARGIN` of the best converged one's: it might still find a cheaper branch. The others are stopped and reported
-#: with the cost they had. Measured on the point mass over tf = 10-300 s (every start, 100
-#: iterations each): the starts that converge do so in 5-38 iterations; the ones that do not
-#: are then at 0.71-1.8, far above the best branch (0.34-0.41), and still crawling.
+#: :data:`HELD_START_MARGIN` of the best converged one's: it might still find a cheaper
+#: branch. The others are stopped and reported with the cost they had. Measured on the point
+#: mass over tf = 10-300 s (every start, 100 iterations each): the starts that converge do so
+#: in 5-38 iterations; the ones that do not are then at 0.71-1.8, far above the best branch
+#: (0.34-0.41), and still crawling.
 MULTISTART_TRIAL_ITERATIONS = 40
 
 #: A start still running after the trial budget goes on while its cost is within this fraction
@@ -135,7 +136,8 @@ MULTISTART_TRIAL_ITERATIONS = 40
 #: best converged one at the trial budget (40 cc/s, tf 300 s: the held pump freed, 1.2815 at 40
 #: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost. Without
 #: the margin (the fall alone judging) the straight line at 40 cc/s, tf = 120 s, 49 % above at 40
-#: iterations, ends 0.44 % below the kept branch, but 16 cases took 35.4 s instead of 23.7 s.
+#: iterations, ends 0.44 % below the kept branch, but the 16 pump-bounded cases of
+#: benchmarks/bench_long_manoeuvres.py took 35.4 s instead of 23.7 s (one run each, in turn).
 HELD_START_MARGIN = 0.03
 
 #: Costs of two converged starts closer than this (relative) are the same branch.
@@ -704,8 +706,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         # a building block: its iterate is the guess, converged or not (with a speed floor the
         # held pump is infeasible beyond about tf = 150 s, yet its iterate leads to the cheapest
         # branch found there)
-        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd),
-                 min(HELD_PUMP_ITERATIONS, budget or pause or HELD_PUMP_ITERATIONS))
+        limit = min(n for n in (HELD_PUMP_ITERATIONS, budget, pause) if n)
+        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd), limit)
         if not np.all(np.isfinite(sh.z)):
             raise RuntimeError(f"the held-pump problem diverged ({sh.status.value} after "
                                f"{sh.counters.iterations} iterations)")
@@ -795,7 +797,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         s = solvers[id(a)]
         best = min((b for b in attempts if b.converged), key=lambda b: b.cost, default=None)
         if multistart and best is not None and a.cost >= best.cost * (1.0 + HELD_START_MARGIN):
-            why = f"cost {a.cost:.6g} above the best converged start's {best.cost:.6g}"
+            why = f"cost {a.cost:.6g} more than {HELD_START_MARGIN:.0%} above the best converged start's {best.cost:.6g}"
         elif not multistart and best is not None:
             why = f"start {best.start!r} converged"
         elif problem_infeasible():

@@ -59,11 +59,12 @@ STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name no
 #: The starts of the default strategy where the pump's rate is bounded (point mass), run side
 #: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
 #: bang-bang arcs whose timing has several local optima: a late pull-up after a long dive, which
-#: continuation in tf follows, and an early one followed by a long climb. Measured against
-#: multistart's 8 starts, with the forward-flight floor, over 10-40 cc/s and tf up to 300 s
-#: (benchmarks/bench_long_manoeuvres.py --multistart): the cheapest branch was reached by one
-#: of these; the held pump freed is the one that found it at 40 cc/s and tf = 120 s (1.2945153,
-#: the next best 1.3223316).
+#: continuation in tf follows, and an early one followed by a long climb. Measured over 10-40
+#: cc/s and tf up to 300 s, with the forward-flight floor (16 cases,
+#: benchmarks/bench_long_manoeuvres.py --multistart --every-start): the kept cost equals
+#: multistart's in all 16, and the cheapest of multistart's 8 starts each run alone to its end
+#: in 15 (at 40 cc/s and tf = 120 s the straight line alone ends 0.44 % cheaper). Each of the
+#: four is the kept one somewhere; light-first, once a fifth, never was.
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
 PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "fixed-pump")

@@ -173,8 +173,10 @@ class Attempt(Mapping):
         A compound start's solves: continuation's tf steps (tf, N, status, cost, iterations),
         the held-pump solve of ``fixed-pump``.
     stopped_early : bool
-        ``multistart`` stopped it after :data:`MULTISTART_TRIAL_ITERATIONS`: still running,
-        at a cost above the best converged start's.
+        Stopped while still running, with the reason in :attr:`message`: after
+        :data:`MULTISTART_TRIAL_ITERATIONS`, at a cost more than :data:`HELD_START_MARGIN`
+        above the best converged start's; or (the pump-bounded default) once, at its cost's
+        recent fall, it could not reach that cost in the iterations it had left.
     branch : int or None
         For a converged start, its branch: the index into ``counters["branches"]`` (0 the
         cheapest).

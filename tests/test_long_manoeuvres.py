@@ -167,7 +167,7 @@ def test_transfer_without_a_bound_on_it_stretches_evenly():
     assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8518697), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8518697), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4080652)])
 def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
     # just above the bound, from the straight line (its constant pump is the bound's flat-out

@@ -97,3 +97,33 @@ def test_the_default_is_no_dearer_than_any_of_its_starts_run_to_the_end(ccps, tf
         alone = solve_pullup(p, strategy=name, fly_out=False)
         if alone.status == "converged":
             assert r.cost <= alone.cost * (1 + 1e-6), name
+
+
+def test_the_straight_line_settles_on_a_coarse_grid_first():
+    # its solve on a grid four times coarser comes first, and the problem's grid only polishes
+    from glidermpc.glider.pullup import COARSE_GRID_FACTOR
+
+    p = report_problem(tf=61.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p, fly_out=False)
+    straight = next(a for a in r.attempts if a.start == "straight")
+    coarse = straight.steps[-1]
+    assert coarse["problem"] == "coarse grid" and coarse["N"] == p.N // COARSE_GRID_FACTOR
+    assert coarse["status"] == "converged"
+    # on the fine grid the coarse optimum is near: few iterations, and the same cost to 1 %
+    assert straight.iterations < coarse["iterations"]
+    assert straight.cost == pytest.approx(coarse["cost"], rel=1e-2)
+
+
+@pytest.mark.slow
+def test_the_coarse_grid_first_reaches_a_cheaper_branch(monkeypatch):
+    # 40 cc/s, tf = 120 s: the straight line on the fine grid alone ends at 1.2888728, through
+    # the coarse grid at 1.2844988, the cheapest any start has reached there
+    import glidermpc.glider.pullup as pullup
+
+    p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged" and r.strategy == "straight"
+    monkeypatch.setattr(pullup, "COARSE_FIRST_STARTS", ())
+    fine = solve_pullup(p, strategy="straight", fly_out=False)
+    assert fine.status == "converged"
+    assert r.cost < fine.cost * (1 - 2e-3)

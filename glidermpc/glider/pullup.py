@@ -69,6 +69,21 @@ STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name no
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
 PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "fixed-pump")
 
+#: Starts that, under a bounded pump rate, are solved first on a grid
+#: :data:`COARSE_GRID_FACTOR` times coarser over the same tf, then moved onto the problem's
+#: grid. From the straight line the bang-bang arcs' ends cross many nodes, about ten iterations
+#: a node; on the coarse grid they settle in fewer, and the fine grid only polishes. Measured on
+#: 16 cases (10-40 cc/s, tf up to 300 s), alternating runs: the same total time (29.5-31.1 s
+#: against 29.7-30.2 s) and a cheaper kept branch in three (40 cc/s, tf = 120 s: 1.2844988
+#: against 1.2945153; 10 cc/s at 150 s 3.4080652 against 3.4276289, at 300 s 3.1005834 against
+#: 3.1009972), in none dearer. The shaped and held-pump starts coarse-first were dearer in two.
+COARSE_FIRST_STARTS = ("straight",)
+
+#: How many times coarser the grid of :data:`COARSE_FIRST_STARTS`' first solve is [-]: at
+#: the default N = 100, 25 intervals (the straight line at 40 cc/s, tf = 120 s: 1.2844988 in
+#: 0.45 s, where 50 intervals gave 1.2915152 and the fine grid alone 1.2888728 in 1.63 s).
+COARSE_GRID_FACTOR = 4
+
 #: Iterations of the held-pump solve behind the ``fixed-pump`` start [-]. Its iterate is only
 #: a guess: measured under pump bounds of 10-40 cc/s (tf 90-300 s), 15 iterations lead the
 #: freed solve to the same optima as 40 (or one 2e-4 cheaper) in half the time; beyond about
@@ -642,6 +657,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     # the default gives up a running start once it could not reach the best converged one;
     # an explicit multistart runs each to where it converges, to report every branch it finds
     gives_up_early = multistart and strategy == "auto"
+    pump_bounded = _keeps_the_cheapest(problem, "auto")
 
     def run(prob, tr, dsc, g, budget=None, pause=None):
         """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
@@ -699,12 +715,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             raise RuntimeError(f"a continuation step failed: {steps[-1]}")
         return s, steps
 
-    def fixed_pump_start(budget, pause=None):
-        """The optimum with the pump held at its constant rate, then the pump freed."""
-        if 1 in problem.fixed_controls:
+    def fixed_pump_start(budget, pause=None, prob=None, dsc=None):
+        """The optimum with the pump held at its constant rate, then the pump freed (on
+        ``prob``, default the problem)."""
+        prob, dsc = (problem, disc) if prob is None else (prob, dsc)
+        if 1 in prob.fixed_controls:
             raise RuntimeError("the pump is already held")
-        held = problem.replace(fixed_controls={**problem.fixed_controls,
-                                               1: (problem.xf[2] - problem.x0[2]) / problem.tf})
+        held = prob.replace(fixed_controls={**prob.fixed_controls, 1: (prob.xf[2] - prob.x0[2]) / prob.tf})
         hd = transcription.discretize(held)
         # a building block: its iterate is the guess, converged or not (with a speed floor the
         # held pump is infeasible beyond about tf = 150 s, yet its iterate leads to the cheapest
@@ -714,11 +731,27 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if not np.all(np.isfinite(sh.z)):
             raise RuntimeError(f"the held-pump problem diverged ({sh.status.value} after "
                                f"{sh.counters.iterations} iterations)")
-        step = {"problem": "pump held", "tf": float(problem.tf), "N": problem.N, "status": sh.status.value,
+        step = {"problem": "pump held", "tf": float(prob.tf), "N": prob.N, "status": sh.status.value,
                 "cost": float(sh.cost.value(sh.z)), "iterations": sh.counters.iterations}
         X, U = sh.X, sh.U.copy()
-        U[:, 1] = np.gradient(X[:, 2], disc.t) if U.shape[0] == disc.n_nodes else np.diff(X[:, 2]) / np.diff(disc.t)
-        return run(problem, transcription, disc, (X, U), budget, pause), [step]
+        U[:, 1] = np.gradient(X[:, 2], dsc.t) if U.shape[0] == dsc.n_nodes else np.diff(X[:, 2]) / np.diff(dsc.t)
+        return run(prob, transcription, dsc, (X, U), budget, pause), [step]
+
+    def coarse_first(name, budget, pause=None):
+        """The start ``name`` solved to its end on a coarser grid over the same tf, then moved
+        onto the problem's grid."""
+        coarse = cont.problem_at_tf(problem, problem.tf, N=problem.N // COARSE_GRID_FACTOR)
+        cd = transcription.discretize(coarse)
+        if name == "fixed-pump":
+            sc, steps = fixed_pump_start(None, None, coarse, cd)
+        else:
+            sc, steps = run(coarse, transcription, cd, shape_guess(name, cd)), []
+        if not np.all(np.isfinite(sc.z)):
+            raise RuntimeError(f"the coarse-grid solve diverged ({sc.status.value})")
+        steps.append({"problem": "coarse grid", "tf": float(problem.tf), "N": coarse.N, "status": sc.status.value,
+                      "cost": float(sc.cost.value(sc.z)), "iterations": sc.counters.iterations})
+        guess_fine = cont.transfer_guess(sc.result(name), disc)
+        return run(problem, transcription, disc, guess_fine, budget, pause), steps
 
     point_mass = []          # the 3-state optimum behind the rigid body's mapped starts, solved once
 
@@ -762,6 +795,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 s = run(problem, transcription, disc, guess)
             elif name == "continuation":
                 s, steps = continuation_start(budget, pause)
+            elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= 10:
+                s, steps = coarse_first(name, budget, pause)
             elif name == "fixed-pump":
                 s, steps = fixed_pump_start(budget, pause)
             else:

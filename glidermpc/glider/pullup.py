@@ -62,9 +62,8 @@ STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name no
 #: continuation in tf follows, and an early one followed by a long climb. Measured over 10-40
 #: cc/s and tf up to 300 s, with the forward-flight floor (16 cases,
 #: benchmarks/bench_long_manoeuvres.py --multistart --every-start): the kept cost equals
-#: multistart's in all 16, and the cheapest of multistart's 8 starts each run alone to its end
-#: in 15 (at 40 cc/s and tf = 120 s the straight line alone ends 0.44 % cheaper). Each of the
-#: four is the kept one somewhere; light-first, once a fifth, never was.
+#: multistart's, and the cheapest of multistart's 8 starts each run alone to its end, in all
+#: 16. Each of the four is the kept one somewhere; light-first, once a fifth, never was.
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
 PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "fixed-pump")
@@ -150,9 +149,8 @@ MULTISTART_TRIAL_ITERATIONS = 40
 #: of the best converged start's [-]. The cost of a running iterate still falls: under pump
 #: bounds (10-40 cc/s, tf 90-300 s) the starts that ended cheapest were 0.5-2.3 % above the
 #: best converged one at the trial budget (40 cc/s, tf 300 s: the held pump freed, 1.2815 at 40
-#: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost. Without
-#: the margin (the fall alone judging) the straight line at 40 cc/s, tf = 120 s, 49 % above at 40
-#: iterations, ends 0.44 % below the kept branch, but the 16 pump-bounded cases of
+#: iterations, 1.2521 converged, against 1.2603), and stopped at "above", they were lost.
+#: Without the margin (the fall alone judging) the 16 pump-bounded cases of
 #: benchmarks/bench_long_manoeuvres.py took 35.4 s instead of 23.7 s (one run each, in turn).
 HELD_START_MARGIN = 0.03
 

@@ -713,19 +713,19 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             raise RuntimeError(f"a continuation step failed: {steps[-1]}")
         return s, steps
 
-    def fixed_pump_start(budget, pause=None, prob=None, dsc=None):
+    def fixed_pump_start(budget, pause=None, prob=None, dsc=None, tr=None):
         """The optimum with the pump held at its constant rate, then the pump freed (on
-        ``prob``, default the problem)."""
-        prob, dsc = (problem, disc) if prob is None else (prob, dsc)
+        ``prob`` discretised as ``dsc`` by ``tr``, default the problem's)."""
+        prob, dsc, tr = (problem, disc, transcription) if prob is None else (prob, dsc, tr)
         if 1 in prob.fixed_controls:
             raise RuntimeError("the pump is already held")
         held = prob.replace(fixed_controls={**prob.fixed_controls, 1: (prob.xf[2] - prob.x0[2]) / prob.tf})
-        hd = transcription.discretize(held)
+        hd = tr.discretize(held)
         # a building block: its iterate is the guess, converged or not (with a speed floor the
         # held pump is infeasible beyond about tf = 150 s, yet its iterate leads to the cheapest
         # branch found there)
         limit = min(n for n in (HELD_PUMP_ITERATIONS, budget, pause) if n)
-        sh = run(held, transcription, hd, guess_for_shape("dive-then-climb", hd), limit)
+        sh = run(held, tr, hd, guess_for_shape("dive-then-climb", hd), limit)
         if not np.all(np.isfinite(sh.z)):
             raise RuntimeError(f"the held-pump problem diverged ({sh.status.value} after "
                                f"{sh.counters.iterations} iterations)")
@@ -733,17 +733,22 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 "cost": float(sh.cost.value(sh.z)), "iterations": sh.counters.iterations}
         X, U = sh.X, sh.U.copy()
         U[:, 1] = np.gradient(X[:, 2], dsc.t) if U.shape[0] == dsc.n_nodes else np.diff(X[:, 2]) / np.diff(dsc.t)
-        return run(prob, transcription, dsc, (X, U), budget, pause), [step]
+        return run(prob, tr, dsc, (X, U), budget, pause), [step]
 
     def coarse_first(name, budget, pause=None):
         """The start ``name`` solved to its end on a coarser grid over the same tf, then moved
         onto the problem's grid."""
         coarse = cont.problem_at_tf(problem, problem.tf, N=problem.N // COARSE_GRID_FACTOR)
-        cd = transcription.discretize(coarse)
+        tr = transcription
+        if isinstance(tr, MultipleShooting):
+            # a guess: integrated as coarsely as continuation's steps are
+            substep = max(tr.max_substep, cont.CONTINUATION_DEFAULTS["max_substep"][kind])
+            tr = dataclasses.replace(tr, max_substep=substep)
+        cd = tr.discretize(coarse)
         if name == "fixed-pump":
-            sc, steps = fixed_pump_start(None, None, coarse, cd)
+            sc, steps = fixed_pump_start(None, None, coarse, cd, tr)
         else:
-            sc, steps = run(coarse, transcription, cd, shape_guess(name, cd)), []
+            sc, steps = run(coarse, tr, cd, shape_guess(name, cd)), []
         if not np.all(np.isfinite(sc.z)):
             raise RuntimeError(f"the coarse-grid solve diverged ({sc.status.value})")
         steps.append({"problem": "coarse grid", "tf": float(problem.tf), "N": coarse.N, "status": sc.status.value,

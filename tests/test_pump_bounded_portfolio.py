@@ -127,3 +127,30 @@ def test_the_coarse_grid_first_reaches_a_cheaper_branch(monkeypatch):
     fine = solve_pullup(p, strategy="straight", fly_out=False)
     assert fine.status == "converged"
     assert r.cost < fine.cost * (1 - 2e-3)
+
+
+def test_the_kept_start_is_polished_on_the_problems_own_integration():
+    # 20 cc/s, tf = 100 s (1 s intervals): the starts integrate with a 0.5 s substep, the kept
+    # one is polished with the transcription's 0.1 s, and the result is a stationary point there
+    from glidermpc.glider.pullup import WORK_SUBSTEP
+    from glidermpc.ocp.scp import SCPSettings
+
+    p = report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged" and r.disc.transcription.max_substep == 0.1
+    kept = next(a for a in r.attempts if a.start == r.strategy)
+    polish = kept.steps[-1]
+    assert polish["problem"] == "polished" and polish["status"] == "converged" and polish["max_substep"] == 0.1
+    assert kept.cost == pytest.approx(r.cost, rel=1e-12)
+    others = [a for a in r.attempts if a.converged and a is not kept]
+    assert others and all(a.result.disc.transcription.max_substep == WORK_SUBSTEP for a in others)
+    again = solve_pullup(p, guess=(r.X, r.U), settings=SCPSettings(second_order_correction=False), fly_out=False)
+    assert again.status == "converged" and again.iterations <= 3
+    assert again.cost == pytest.approx(r.cost, rel=1e-9)
+
+
+def test_short_intervals_are_not_polished():
+    p = report_problem(tf=61.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p, fly_out=False)
+    assert all(s.get("problem") != "polished" for a in r.attempts for s in a.steps)
+    assert all(a.result.disc.transcription.max_substep == 0.1 for a in r.attempts if a.converged)

@@ -116,7 +116,10 @@ def test_every_start_called_converged_is_stationary():
     assert converged
     plain = SCPSettings(max_iterations=200, second_order_correction=False)
     for a in converged:
-        again = solve_pullup(p, guess=(a.result.X, a.result.U), settings=plain, fly_out=False)
+        # on the transcription it converged on (the pump-bounded default's starts integrate
+        # more coarsely where the intervals are long, and only the kept one is polished)
+        again = solve_pullup(p, guess=(a.result.X, a.result.U), settings=plain, fly_out=False,
+                             transcription=a.result.disc.transcription)
         assert again.status == "converged" and again.iterations <= 3, (a.start, again.iterations)
         assert again.cost == pytest.approx(a.cost, rel=1e-8), a.start
 

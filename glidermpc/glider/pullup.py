@@ -83,6 +83,20 @@ COARSE_FIRST_STARTS = ("straight",)
 #: 0.45 s, where 50 intervals gave 1.2915152 and the fine grid alone 1.2888728 in 1.63 s).
 COARSE_GRID_FACTOR = 4
 
+#: RK4 substep [s] the starts of the pump-bounded default integrate with, where every interval
+#: is at least :data:`WORK_MIN_INTERVAL` long; the kept start is then polished on the problem's
+#: own transcription (0.1 s). At tf = 300 s an interval of 3 s took 30 substeps, and the
+#: starts' linearisations most of the time. Measured over the 16 cases of
+#: benchmarks/bench_long_manoeuvres.py, one run each: the same kept costs to 7 digits, the
+#: polish in 2-16 iterations, 26.2 s in all against 29-30 s; the starts' costs move by about
+#: 1e-7 relative (with 1.0 s by 2.4e-6, more than :data:`BRANCH_RTOL`).
+WORK_SUBSTEP = 0.5
+
+#: Shortest interval [s] at which the starts integrate with :data:`WORK_SUBSTEP`: on shorter
+#: ones a substep or two of 0.1 s differ little in work, and the polish took 11-20 iterations
+#: (tf = 31-62 s at N = 100).
+WORK_MIN_INTERVAL = 1.0
+
 #: Iterations of the held-pump solve behind the ``fixed-pump`` start [-]. Its iterate is only
 #: a guess: measured under pump bounds of 10-40 cc/s (tf 90-300 s), 15 iterations lead the
 #: freed solve to the same optima as 40 (or one 2e-4 cheaper) in half the time; beyond about
@@ -194,7 +208,8 @@ class Attempt(Mapping):
         For a converged start, its branch: the index into ``counters["branches"]`` (0 the
         cheapest).
     result : Result or None
-        A converged start's schedule, to inspect a branch that was not kept (not flown out);
+        A converged start's schedule, to inspect a branch that was not kept (not flown out;
+        under :data:`WORK_SUBSTEP` on its coarser integration, ``result.disc`` says which);
         for the kept start, the result :func:`solve_pullup` returned.
     """
 
@@ -247,7 +262,7 @@ class PullupEdges(GliderEdges):
         out = super().json_blocks(result)
         out["attempts"] = [a.to_dict() if isinstance(a, Attempt) else dict(a) for a in result.attempts]
         out["units"] = {**out.get("units", {}), "attempts.cost": "-", "attempts.time_s": "s",
-                        "attempts.steps.tf": "s", "attempts.steps.time_s": "s"}
+                        "attempts.steps.tf": "s", "attempts.steps.time_s": "s", "attempts.steps.max_substep": "s"}
         return out
 
 
@@ -656,6 +671,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     # an explicit multistart runs each to where it converges, to report every branch it finds
     gives_up_early = multistart and strategy == "auto"
     pump_bounded = _keeps_the_cheapest(problem, "auto")
+    user_transcription, user_disc = transcription, disc
+    if (pump_bounded and guess is None and isinstance(transcription, MultipleShooting)
+            and float(np.min(disc.h)) >= WORK_MIN_INTERVAL and transcription.max_substep < WORK_SUBSTEP):
+        # the starts run integrated more coarsely; the kept one is polished on the problem's own
+        transcription = dataclasses.replace(transcription, max_substep=WORK_SUBSTEP)
+        disc = transcription.discretize(problem)
 
     def run(prob, tr, dsc, g, budget=None, pause=None):
         """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
@@ -870,6 +891,16 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     for a in conv:
         if a is not chosen:                  # the kept start's is the result returned (below)
             a.result = solvers[id(a)].result(a.start)
+    if disc is not user_disc and chosen.converged:
+        start = solvers[id(chosen)]
+        polished = run(problem, user_transcription, user_disc, (start.X, start.U))
+        chosen.steps.append({"problem": "polished", "tf": float(problem.tf), "N": problem.N,
+                             "max_substep": user_transcription.max_substep, "status": polished.status.value,
+                             "cost": float(polished.cost.value(polished.z)),
+                             "iterations": polished.counters.iterations})
+        solvers[id(chosen)] = polished
+        chosen.cost, chosen.status, chosen.message = chosen.steps[-1]["cost"], polished.status.value, polished.message
+    transcription, disc = user_transcription, user_disc
     sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined
     sched.counters["branches"] = found
     if len(found) > 1:

@@ -1,7 +1,7 @@
 """The default strategy over tf: cost, time and the starts it took (issue #15).
 
     python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300] [--multistart]
-        [--every-start]
+        [--every-start] [--rigid-body]
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
@@ -14,6 +14,7 @@ default's cost over the cheapest that converged: the evidence that the default's
 and its rule for giving up a running start lose no branch those starts can reach.
 """
 import argparse
+import math
 import os
 import time
 
@@ -29,30 +30,47 @@ def main():
     ap.add_argument("--multistart", action="store_true", help="compare each cost with multistart's")
     ap.add_argument("--every-start", action="store_true",
                     help="compare each cost with the cheapest of multistart's starts, each run alone to its end")
+    ap.add_argument("--rigid-body", action="store_true",
+                    help="the rigid body instead (its pump freed under --pump-max-ccps); prints its peak |alpha|")
     args = ap.parse_args()
-    pump = None if args.pump_max_ccps is None else U_from_pump_rate_ccps(args.pump_max_ccps)
-    solve_pullup(report_problem(tf=61.0, pump_max=pump))     # the warm-up compiles the bounded paths too
+    if args.rigid_body and (args.multistart or args.every_start):
+        ap.error("--rigid-body runs the default strategy only (no --multistart, --every-start)")
+    if args.rigid_body:
+        from glidermpc.glider.rigid_pullup import rigid_body_problem
+        from glidermpc.glider.units import UW_from_pump_rate_ccps
+
+        bound = None if args.pump_max_ccps is None else float(UW_from_pump_rate_ccps(args.pump_max_ccps))
+
+        def problem_at(tf):
+            return rigid_body_problem(tf=tf, free_pump=bound is not None, pump_rate_max=bound)
+    else:
+        pump = None if args.pump_max_ccps is None else U_from_pump_rate_ccps(args.pump_max_ccps)
+
+        def problem_at(tf):
+            return report_problem(tf=tf, pump_max=pump)
+    solve_pullup(problem_at(61.0))     # the warm-up compiles the bounded paths too
     for tf in args.tf:
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        r = solve_pullup(report_problem(tf=tf, pump_max=pump))
+        r = solve_pullup(problem_at(tf))
         elapsed = time.perf_counter() - t0
-        err = max(abs(v) for v in r.flyout["target_error"].values())
+        err = max(abs(v) / s for v, s in zip(r.flyout["target_error"].values(), r.model.x_scale))
+        alpha = f"  peak |alpha| {math.degrees(float(abs(r.X[:, 1]).max())):.3f} deg" if args.rigid_body else ""
         starts = ", ".join(f"{a.start} {a.status} {a.iterations} it" +
                            (f" [steps {'+'.join(str(st['iterations']) for st in a.steps)}]" if a.steps else "")
                            for a in r.attempts)
-        print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.7f}  {elapsed:5.2f} s  load {load:.2f}  "
-              f"strategy {r.strategy} ({starts})  fly-out max error {err:.1e}", flush=True)
+        print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.8g}  {elapsed:5.2f} s  load {load:.2f}  "
+              f"strategy {r.strategy} ({starts})  fly-out max scaled error {err:.1e}{alpha}", flush=True)
         if args.multistart:
             t0 = time.perf_counter()
-            m = solve_pullup(report_problem(tf=tf, pump_max=pump), strategy="multistart", fly_out=False)
+            m = solve_pullup(problem_at(tf), strategy="multistart", fly_out=False)
             print(f"           multistart {m.status}  J {m.cost:.7f}  {time.perf_counter() - t0:5.2f} s  "
                   f"strategy {m.strategy}  default / multistart {r.cost / m.cost:.7f}", flush=True)
         if args.every_start:
             alone = {}
             for name in STRATEGIES["multistart"]:
                 t0 = time.perf_counter()
-                a = solve_pullup(report_problem(tf=tf, pump_max=pump), strategy=name, fly_out=False)
+                a = solve_pullup(problem_at(tf), strategy=name, fly_out=False)
                 alone[name] = (a.status, a.cost, time.perf_counter() - t0)
             conv = {n: v for n, v in alone.items() if v[0] == "converged"}
             cheapest = min(conv, key=lambda n: conv[n][1]) if conv else None

@@ -24,7 +24,6 @@ import pytest
 xr = pytest.importorskip("xarray")
 pytest.importorskip("netCDF4")
 pytest.importorskip("gsw")
-glidertest_tools = pytest.importorskip("glidertest.tools")
 gliderflight = pytest.importorskip("gliderflight")
 
 from glidermpc.glider.og1 import (PHASE_ASCENT, PHASE_DESCENT, PHASE_INFLEXION, OG1Flight, OG1Meta,  # noqa: E402
@@ -32,6 +31,11 @@ from glidermpc.glider.og1 import (PHASE_ASCENT, PHASE_DESCENT, PHASE_INFLEXION, 
 from sim.ocean import Ocean  # noqa: E402
 from sim.plant import Plant  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
+
+def _glidertest():
+    """glidertest's tools: the `checks` extra, installed for the slow step (.ci/run)."""
+    return pytest.importorskip("glidertest.tools")
+
 
 STEP = 0.2            # s: truth record and plant chunk (RK4 steps of at most STEP; see test_step_is_fine)
 SAMPLE = 2.0          # s: OG1 sample period
@@ -304,13 +308,21 @@ def test_phase_and_profiles(ds, truth):
     runs = [int(phase[0])] + [int(b) for a, b in zip(phase[:-1], phase[1:]) if a != b]
     assert runs == [PHASE_DESCENT, PHASE_INFLEXION, PHASE_ASCENT, PHASE_INFLEXION, PHASE_DESCENT]
     assert np.nanmax(prof) == 3 and np.isnan(prof[phase == PHASE_INFLEXION]).all()
-    assert glidertest_tools.check_monotony(ds.PROFILE_NUMBER.dropna("N_MEASUREMENTS"))
+    assert np.all(np.diff(prof[~np.isnan(prof)]) >= 0)
     np.testing.assert_array_equal(ds.PROFILE_DIRECTION.fillna(0).values[phase == PHASE_DESCENT], 1)
     np.testing.assert_array_equal(ds.PROFILE_DIRECTION.fillna(0).values[phase == PHASE_ASCENT], -1)
     # phase against the true depth rate: descending in PHASE 2, ascending in PHASE 1
     w = _samples(truth)["dzdt"]
     assert (w[phase == PHASE_DESCENT] > 0.01).all() and (w[phase == PHASE_ASCENT] < -0.01).all()
-    # glidertest profile checks (they group by PROFILE_NUMBER)
+
+
+@pytest.mark.slow
+def test_glidertest_reads_the_profiles(ds):
+    # glidertest's profile checks (they group by PROFILE_NUMBER)
+    glidertest_tools = _glidertest()
+    phase = ds.PHASE.values
+    prof = ds.PROFILE_NUMBER.values
+    assert glidertest_tools.check_monotony(ds.PROFILE_NUMBER.dropna("N_MEASUREMENTS"))
     durations = glidertest_tools.compute_prof_duration(ds)
     assert list(durations.profile_num) == [1, 2, 3]
     t = (ds.TIME.values - ds.TIME.values[0]) / np.timedelta64(1, "s")
@@ -328,7 +340,9 @@ def test_phase_and_profiles(ds, truth):
     assert np.nanmax(np.abs(bias.dc.values)) < 0.05               # density is a function of depth only
 
 
+@pytest.mark.slow
 def test_glidertest_vertical_velocities(ds, truth):
+    glidertest_tools = _glidertest()
     sc = truth["scenario"]
     d = glidertest_tools.calc_w_meas(ds)                         # DEPTH_Z from PRES and LATITUDE (gsw)
     np.testing.assert_allclose(-d.DEPTH_Z.values, ds.DEPTH.values, atol=1e-6)
@@ -362,7 +376,9 @@ def test_glidertest_vertical_velocities(ds, truth):
     assert meanw.size >= 3 and np.abs(meanw).max() < 3e-4
 
 
+@pytest.mark.slow
 def test_gliderflight_recovers_net_buoyancy(ds, truth):
+    glidertest_tools = _glidertest()
     sc = truth["scenario"]
     st = _steady(ds)
     W_true = _samples(truth)["W"]

@@ -154,3 +154,25 @@ def test_short_intervals_are_not_polished():
     r = solve_pullup(p, fly_out=False)
     assert all(s.get("problem") != "polished" for a in r.attempts for s in a.steps)
     assert all(a.result.disc.transcription.max_substep == 0.1 for a in r.attempts if a.converged)
+
+
+def test_a_pump_arc_guess_runs_the_pump_flat_out_from_its_start():
+    from glidermpc.glider.guesses import pump_arc_guess
+    from glidermpc.glider.pullup import rate_limit_time
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    bound = U_from_pump_rate_ccps(40.0)
+    p = report_problem(tf=120.0, N=240, pump_max=bound)
+    disc = MultipleShooting().discretize(p)
+    arc = rate_limit_time(p)
+    X, U = pump_arc_guess(disc, 30.0)
+    assert X[0] == pytest.approx(p.x0) and X[-1] == pytest.approx(p.xf)
+    moving = (disc.t > 30.0 + 1.0) & (disc.t < 30.0 + arc - 1.0)
+    held = (disc.t < 30.0 - 1.0) | (disc.t > 30.0 + arc + 1.0)
+    assert np.allclose(np.abs(U[moving, 1]), bound, rtol=1e-9)      # flat out while it runs
+    assert np.allclose(U[held, 1], 0.0, atol=1e-12)
+    assert np.all(X[disc.t <= 30.0, 1] == pytest.approx(p.x0[1]))    # diving until the pump starts
+    with pytest.raises(ValueError, match="start must be within"):
+        pump_arc_guess(disc, 120.0 - arc + 1.0)
+    with pytest.raises(ValueError, match="bounded pump rate"):
+        pump_arc_guess(MultipleShooting().discretize(report_problem(tf=120.0)), 30.0)

@@ -14,7 +14,7 @@ import numpy as np
 
 from glidermpc.glider.models import PointMassModel, RigidBodyModel
 
-__all__ = ["straight_line_guess", "dive_then_climb_guess", "light_first_guess", "long_dive_guess",
+__all__ = ["straight_line_guess", "dive_then_climb_guess", "light_first_guess", "long_dive_guess", "pump_arc_guess",
            "GUESS_SHAPES", "rigid_from_point_mass", "point_mass_mapped_guess", "rigid_straight_guess",
            "rigid_shift_guess", "rigid_baseline_guess", "RIGID_GUESS_SHAPES"]
 
@@ -161,6 +161,39 @@ def long_dive_guess(disc, dive_deg=-60.0, entry_s=12.0, exit_s=18.0):
     gam = (x0[1] * (1 - up) + g_dive * up) * down + xf[1] * late
     V = x0[0] + (xf[0] - x0[0]) * late + 0.9 * x0[0] * hold
     Wt = _held_pump_wt(disc, x0[2] * down + xf[2] * late)
+    X = np.stack([V, gam, Wt], axis=1)
+    X[0], X[-1] = x0, xf
+    U = _controls_for(prob.model, disc.t, X)
+    return X, _with_fixed_controls(disc, _fit_control_nodes(disc, U))
+
+
+def pump_arc_guess(disc, start):
+    """A bang-bang pump: held until ``start``, then flat out at its rate bound until the net
+    weight has changed, then held; the glider dives while heavy and climbs once light, at the
+    end glides' speed. Its one parameter spans the family of pump timings a bounded pump allows.
+
+    Parameters
+    ----------
+    disc : Discretization
+        The discretised point-mass problem, its pump rate bounded.
+    start : float
+        When the pump starts [s], within [0, tf - the rate-limit time].
+    """
+    prob = disc.problem
+    rate = min(abs(prob.u_lo[1]), abs(prob.u_hi[1]))
+    x0, xf = prob.x0, prob.xf
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError("pump_arc_guess needs a bounded pump rate (pump_max)")
+    arc = abs(xf[2] - x0[2]) / rate
+    if not 0.0 <= start <= prob.tf - arc:
+        raise ValueError(f"start must be within [0, {prob.tf - arc:.6g}] s (tf less the pump's "
+                         f"{arc:.6g} s at its rate), got {start!r}")
+    t = disc.t
+    done = np.clip((t - start) / arc, 0.0, 1.0) if arc > 0 else (t >= start).astype(float)
+    Wt = x0[2] + (xf[2] - x0[2]) * done
+    turn = done * done * (3 - 2 * done)
+    gam = x0[1] + (xf[1] - x0[1]) * turn
+    V = x0[0] + (xf[0] - x0[0]) * t / prob.tf
     X = np.stack([V, gam, Wt], axis=1)
     X[0], X[-1] = x0, xf
     U = _controls_for(prob.model, disc.t, X)

@@ -64,7 +64,7 @@ STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name no
 #: benchmarks/bench_long_manoeuvres.py --multistart --every-start): the kept cost equals
 #: multistart's, and the cheapest of multistart's 8 starts each run alone to its end, in all
 #: 16. Each of the four is the kept one somewhere; light-first, once a fifth, never was. A scan
-#: of nine pump timings (benchmarks/bench_branch_scan.py) finds cheaper branches in 11 of the
+#: of nine pump timings (benchmarks/bench_branch_scan.py) finds cheaper branches in 10 of the
 #: 16, by 0.13-0.86 %; with the scan as a start in place of straight and the held pump, 7 got
 #: cheaper, 3 dearer, and the 16 took 35.5 s against about 29 s, so it is not one of these.
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5

@@ -902,6 +902,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                              "cost": float(polished.cost.value(polished.z)),
                              "iterations": polished.counters.iterations})
         solvers[id(chosen)] = polished
+        polished.message += (f"; polished on the transcription's own {user_transcription.max_substep:g} s substep, "
+                             f"after {chosen.iterations} iterations at {WORK_SUBSTEP:g} s")
         chosen.cost, chosen.status, chosen.message = chosen.steps[-1]["cost"], polished.status.value, polished.message
     transcription, disc = user_transcription, user_disc
     sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined

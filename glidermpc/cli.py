@@ -191,11 +191,11 @@ def _one_shot(args) -> bool:
     one-shot command, unless it asks for the compiled method or its strategy runs several
     starts (--multistart; a point mass whose pump rate is bounded: 40 cc/s, tf = 90 s took
     11.1 s on numpy alone, 3.0 s compiled)."""
-    from glidermpc.glider.start_rule import keeps_the_cheapest
+    from glidermpc.glider.start_rule import several_solves
 
     strategy = "multistart" if getattr(args, "multistart", False) else (getattr(args, "strategy", None) or "auto")
-    many = keeps_the_cheapest(strategy, getattr(args, "model", "point-mass") == "point-mass",
-                              bool(getattr(args, "pump_max_ccps", None)), getattr(args, "fixed_pump", False))
+    many = several_solves(strategy, getattr(args, "model", "point-mass") == "point-mass",
+                          bool(getattr(args, "pump_max_ccps", None)), getattr(args, "fixed_pump", False))
     return args.command in ONE_SHOT_COMMANDS and getattr(args, "solver", None) != "ipm" and not many
 
 

@@ -341,7 +341,8 @@ def test_simulate_vehicle_flag_replaces_the_scenario_vehicle(capsys):
                                   ["pullup", "--pump-max-ccps", "40", "--strategy", "straight"],
                                   ["pullup", "--pump-max-ccps", "40", "--fixed-pump"],
                                   ["pullup", "--pump-max-ccps", "40", "--model", "rigid-body"],
-                                  ["pullup", "--multistart"], ["pullup", "--model", "rigid-body", "--multistart"]])
+                                  ["pullup", "--multistart"], ["pullup", "--model", "rigid-body", "--multistart"],
+                                  ["pullup", "--pump-max-ccps", "40", "--strategy", "pump-arcs"]])
 def test_the_cli_and_the_library_agree_on_which_pullups_run_several_starts(argv):
     # the CLI decides on the flags before numpy loads; solve_pullup on the problem they pose
     from glidermpc.cli import _one_shot, _parser
@@ -349,9 +350,12 @@ def test_the_cli_and_the_library_agree_on_which_pullups_run_several_starts(argv)
     from glidermpc.commands.pullup import _strategy
     from glidermpc.glider.pullup import _keeps_the_cheapest
 
+    from glidermpc.glider.start_rule import SCANNING_STRATEGIES
+
     args = _parser(argv).parse_args(argv)
     problem = problem_from_args(args)
-    several = _keeps_the_cheapest(problem, _strategy(args, args.model == "rigid-body"))
+    strategy = _strategy(args, args.model == "rigid-body")
+    several = _keeps_the_cheapest(problem, strategy) or strategy in SCANNING_STRATEGIES
     assert _one_shot(args) is not several
 
 

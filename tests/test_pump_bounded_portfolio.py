@@ -176,3 +176,31 @@ def test_a_pump_arc_guess_runs_the_pump_flat_out_from_its_start():
         pump_arc_guess(disc, 120.0 - arc + 1.0)
     with pytest.raises(ValueError, match="bounded pump rate"):
         pump_arc_guess(MultipleShooting().discretize(report_problem(tf=120.0)), 30.0)
+
+
+def test_the_pump_timing_scan_needs_a_bounded_free_pump(capsys):
+    from glidermpc.cli import main
+
+    for problem in (report_problem(), report_problem(pump_max=U_from_pump_rate_ccps(40.0), fixed_pump=True)):
+        with pytest.raises(ValueError, match="pump-arcs"):
+            solve_pullup(problem, strategy="pump-arcs")
+    assert main(["pullup", "--strategy", "pump-arcs"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "pump-arcs" in err and "--pump-max-ccps" in err and "\n" not in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_the_pump_timing_scan_finds_a_branch_the_default_misses():
+    # 40 cc/s, tf = 120 s: nine timings, each solved to its end; the cheapest is 0.6 % below the
+    # default's, and it keeps the pump within its rate and the speed floor, and flies out
+    p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
+    default = solve_pullup(p, fly_out=False)
+    r = solve_pullup(p, strategy="pump-arcs")
+    assert r.status == "converged" and r.strategy == "pump-arcs"
+    assert r.cost < default.cost * (1 - 3e-3)
+    assert np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
+    assert r.X[:, 0].min() >= p.x_lo[0] * (1 - 1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+    scanned = r.attempts[0].steps
+    assert sum(1 for s in scanned if s["problem"] == "pump arc") == 9

@@ -19,7 +19,7 @@ from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
 from glidermpc.glider.start_rule import keeps_the_cheapest
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
-from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES
+from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
 from glidermpc.ocp.qp.registry import BACKENDS
 from glidermpc.ocp.result import Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
@@ -55,6 +55,9 @@ STRATEGIES = {
                    "continuation", "fixed-pump"),  # keep the best
 }
 STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name not in STRATEGIES})
+# a bounded pump's timings scanned, each solved to its end (PUMP_ARC_TIMINGS): slower than the
+# default, and cheaper in 10 of 16 cases measured (benchmarks/bench_branch_scan.py)
+STRATEGIES["pump-arcs"] = ("pump-arcs",)
 
 #: The starts of the default strategy where the pump's rate is bounded (point mass), run side
 #: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
@@ -99,6 +102,14 @@ WORK_SUBSTEP = 0.5
 #: ones a substep or two of 0.1 s differ little in work, and the polish took 11-20 iterations
 #: (tf = 31-62 s at N = 100).
 WORK_MIN_INTERVAL = 1.0
+
+#: Pump timings the ``pump-arcs`` strategy tries [-], evenly from 0 to tf less the rate-limit
+#: time (:func:`~glidermpc.glider.guesses.pump_arc_guess`); nine found branches 0.13-0.86 %
+#: cheaper than the default's in 10 of 16 cases, five missed the cheapest at 40 cc/s, 120 s.
+PUMP_ARC_TIMINGS = 9
+
+#: Iterations of each timing's coarse-grid solve in ``pump-arcs`` [-]: it only makes a guess.
+PUMP_ARC_ITERATIONS = 100
 
 #: Iterations of the held-pump solve behind the ``fixed-pump`` start [-]. Its iterate is only
 #: a guess: measured under pump bounds of 10-40 cc/s (tf 90-300 s), 15 iterations lead the
@@ -265,7 +276,7 @@ class PullupEdges(GliderEdges):
         out = super().json_blocks(result)
         out["attempts"] = [a.to_dict() if isinstance(a, Attempt) else dict(a) for a in result.attempts]
         out["units"] = {**out.get("units", {}), "attempts.cost": "-", "attempts.time_s": "s",
-                        "attempts.steps.tf": "s", "attempts.steps.time_s": "s", "attempts.steps.max_substep": "s"}
+                        "attempts.steps.tf": "s", "attempts.steps.time_s": "s", "attempts.steps.max_substep": "s", "attempts.steps.pump_start": "s"}
         return out
 
 
@@ -655,6 +666,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if guess is None and strategy not in table:
         raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
                          f"got {strategy!r}")
+    if guess is None and strategy == "pump-arcs" and not _keeps_the_cheapest(problem, "auto"):
+        raise ValueError("strategy 'pump-arcs' scans a bounded pump's timings: give the problem a pump rate "
+                         "bound (pump_max, --pump-max-ccps) and a free pump")
     if settings is None:
         settings = default_settings(problem)
     transcription = transcription if transcription is not None else MultipleShooting()
@@ -759,16 +773,43 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         U[:, 1] = np.gradient(X[:, 2], dsc.t) if U.shape[0] == dsc.n_nodes else np.diff(X[:, 2]) / np.diff(dsc.t)
         return run(prob, tr, dsc, (X, U), budget, pause), [step]
 
-    def coarse_first(name, budget, pause=None):
-        """The start ``name`` solved to its end on a coarser grid over the same tf, then moved
-        onto the problem's grid."""
+    def coarse_grid():
+        """The problem on a grid :data:`COARSE_GRID_FACTOR` times coarser over the same tf, with
+        its transcription and discretisation: integrated as coarsely as continuation's steps,
+        since its solves only make guesses."""
         coarse = cont.problem_at_tf(problem, problem.tf, N=problem.N // COARSE_GRID_FACTOR)
         tr = transcription
         if isinstance(tr, MultipleShooting):
-            # a guess: integrated as coarsely as continuation's steps are
             substep = max(tr.max_substep, cont.CONTINUATION_DEFAULTS["max_substep"][kind])
             tr = dataclasses.replace(tr, max_substep=substep)
-        cd = tr.discretize(coarse)
+        return coarse, tr, tr.discretize(coarse)
+
+    def pump_arcs_start(budget, pause=None):
+        """Every one of :data:`PUMP_ARC_TIMINGS` bang-bang pump timings, solved on the coarse grid
+        and then on the problem's; the cheapest converged one."""
+        coarse, tr, cd = coarse_grid()
+        window = max(problem.tf - rate_limit_time(problem), 0.0)
+        best, steps = None, []
+        for start in np.linspace(0.0, window, PUMP_ARC_TIMINGS):
+            sc = run(coarse, tr, cd, pump_arc_guess(cd, min(float(start), window)), PUMP_ARC_ITERATIONS)
+            step = {"problem": "pump arc", "pump_start": float(start), "N": problem.N,
+                    "coarse_status": sc.status.value, "coarse_iterations": sc.counters.iterations}
+            steps.append(step)
+            if not np.all(np.isfinite(sc.z)):
+                step["status"] = "guess_failed"
+                continue
+            sf = run(problem, transcription, disc, cont.transfer_guess(sc.result("pump-arcs"), disc), budget, pause)
+            step.update(status=sf.status.value, cost=float(sf.cost.value(sf.z)), iterations=sf.counters.iterations)
+            if sf.status is Status.CONVERGED and (best is None or step["cost"] < best[0]):
+                best = (step["cost"], sf)
+        if best is None:
+            raise RuntimeError(f"none of {PUMP_ARC_TIMINGS} pump timings converged")
+        return best[1], steps
+
+    def coarse_first(name, budget, pause=None):
+        """The start ``name`` solved to its end on a coarser grid over the same tf, then moved
+        onto the problem's grid."""
+        coarse, tr, cd = coarse_grid()
         if name == "fixed-pump":
             sc, steps = fixed_pump_start(None, None, coarse, cd, tr)
         else:
@@ -822,6 +863,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 s = run(problem, transcription, disc, guess)
             elif name == "continuation":
                 s, steps = continuation_start(budget, pause)
+            elif name == "pump-arcs":
+                s, steps = pump_arcs_start(budget, pause)
             elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= 10:
                 s, steps = coarse_first(name, budget, pause)
             elif name == "fixed-pump":

@@ -5,7 +5,10 @@ compiled engine); :func:`glidermpc.glider.pullup.solve_pullup` asks it of a buil
 """
 from __future__ import annotations
 
-__all__ = ["keeps_the_cheapest"]
+__all__ = ["keeps_the_cheapest", "several_solves", "SCANNING_STRATEGIES"]
+
+#: Strategies that are one start made of many solves (a scan of the pump's timing).
+SCANNING_STRATEGIES = ("pump-arcs",)
 
 
 def keeps_the_cheapest(strategy: str, point_mass: bool, pump_rate_bounded: bool, pump_held: bool) -> bool:
@@ -27,3 +30,22 @@ def keeps_the_cheapest(strategy: str, point_mass: bool, pump_rate_bounded: bool,
     if strategy == "multistart":
         return True
     return strategy == "auto" and point_mass and pump_rate_bounded and not pump_held
+
+
+def several_solves(strategy: str, point_mass: bool, pump_rate_bounded: bool, pump_held: bool) -> bool:
+    """Whether ``strategy`` runs many solves (then the compiled engine pays for its start-up):
+    several starts (:func:`keeps_the_cheapest`) or one start that scans
+    (:data:`SCANNING_STRATEGIES`).
+
+    Parameters
+    ----------
+    strategy : str
+        The strategy's name.
+    point_mass : bool
+        The 3-state model.
+    pump_rate_bounded : bool
+        The pump's rate has a finite bound.
+    pump_held : bool
+        The pump is held at its constant rate.
+    """
+    return strategy in SCANNING_STRATEGIES or keeps_the_cheapest(strategy, point_mass, pump_rate_bounded, pump_held)

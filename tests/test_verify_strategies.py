@@ -24,15 +24,17 @@ SHAPES = tuple(GUESS_SHAPES)               # every initial-guess shape of the re
 #: Strategy starts that are solves of their own (continuation in tf, the held-pump optimum), not
 #: guess shapes: their result is a converged schedule, not an initial guess to certify.
 SOLVED_STARTS = {"continuation", "fixed-pump"}
+#: The scan of a bounded pump's timings: solves of its own too, only under a pump bound.
+SCANS = {"pump-arcs"}
 
 
 def test_every_strategy_shape_is_covered():
     starts = {s for shapes in STRATEGIES.values() for s in shapes}
-    assert starts - SOLVED_STARTS <= set(SHAPES)               # every shape a strategy tries is tested here
+    assert starts - SOLVED_STARTS - SCANS <= set(SHAPES)     # every shape a strategy tries is tested here
     assert set(STRATEGIES["multistart"]) == set(SHAPES) | SOLVED_STARTS   # multistart tries them all
     prob = report_problem(tf=30.0)
     disc = MultipleShooting().discretize(prob)
-    for name in SOLVED_STARTS:
+    for name in SOLVED_STARTS | SCANS:
         with pytest.raises(ValueError, match="unknown guess shape"):
             guess_for_shape(name, disc)
 

@@ -514,8 +514,7 @@ def _run_while_in_reach(solver, best_cost, until=None):
     ``best_cost`` (:func:`_out_of_reach`, judged every :data:`REACH_CHUNK` iterations). Returns
     why it was stopped, or None (it ended by itself or reached ``until``). Measured under pump
     bounds: a start that ended 1.6 % above the best had fallen 0.03 % in 80 iterations, 1.6 s
-    spent; the straight line at 40 cc/s and tf = 120 s, 49 % above the best after 40
-    iterations, ended 0.44 % below it."""
+    spent."""
     until = solver.settings.max_iterations if until is None else until
     while solver.status is Status.RUNNING and solver.counters.iterations < until:
         why = _out_of_reach(solver, best_cost)
@@ -525,6 +524,13 @@ def _run_while_in_reach(solver, best_cost, until=None):
     if solver.status is Status.RUNNING:
         return _out_of_reach(solver, best_cost)
     return None
+
+
+def _solve_step(label, solver, **extra) -> dict:
+    """The record of one of a compound start's own solves (an entry of ``Attempt.steps``)."""
+    return {"problem": label, "tf": float(solver.problem.tf), "N": solver.problem.N, **extra,
+            "status": solver.status.value, "cost": float(solver.cost.value(solver.z)),
+            "iterations": solver.counters.iterations}
 
 
 def _give_up(a, solver, why):
@@ -666,7 +672,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if guess is None and strategy not in table:
         raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
                          f"got {strategy!r}")
-    if guess is None and strategy == "pump-arcs" and not _keeps_the_cheapest(problem, "auto"):
+    pump_bounded = _keeps_the_cheapest(problem, "auto")
+    if guess is None and strategy == "pump-arcs" and not pump_bounded:
         raise ValueError("strategy 'pump-arcs' scans a bounded pump's timings: give the problem a pump rate "
                          "bound (pump_max, --pump-max-ccps) and a free pump")
     if settings is None:
@@ -687,7 +694,6 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     # the default gives up a running start once it could not reach the best converged one;
     # an explicit multistart runs each to where it converges, to report every branch it finds
     gives_up_early = multistart and strategy == "auto"
-    pump_bounded = _keeps_the_cheapest(problem, "auto")
     user_transcription, user_disc = transcription, disc
     if (pump_bounded and guess is None and isinstance(transcription, MultipleShooting)
             and float(np.min(disc.h)) >= WORK_MIN_INTERVAL and transcription.max_substep < WORK_SUBSTEP):
@@ -700,12 +706,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         st = settings if budget is None else dataclasses.replace(
             settings, max_iterations=min(settings.max_iterations, budget))
         s = SCPSolver(prob, g, transcription=tr, solver=solver, settings=st, discretization=dsc)
-        best = min((a.cost for a in attempts if a.converged), default=None)
+        # a start's trial on the problem itself, once another has converged, may be given up
+        best = min((a.cost for a in attempts if a.converged), default=None) \
+            if gives_up_early and pause is not None and prob is problem else None
         with np.errstate(all="ignore"):      # a start that diverges overflows; its status says so
             if pause is None:
                 s.run()
-            elif gives_up_early and prob is problem and best is not None:
-                # a start's trial on the problem itself, once another has converged
+            elif best is not None:
                 why = _run_while_in_reach(s, best, pause)
                 if why is not None:
                     given_up[id(s)] = why
@@ -767,8 +774,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if not np.all(np.isfinite(sh.z)):
             raise RuntimeError(f"the held-pump problem diverged ({sh.status.value} after "
                                f"{sh.counters.iterations} iterations)")
-        step = {"problem": "pump held", "tf": float(prob.tf), "N": prob.N, "status": sh.status.value,
-                "cost": float(sh.cost.value(sh.z)), "iterations": sh.counters.iterations}
+        step = _solve_step("pump held", sh)
         X, U = sh.X, sh.U.copy()
         U[:, 1] = np.gradient(X[:, 2], dsc.t) if U.shape[0] == dsc.n_nodes else np.diff(X[:, 2]) / np.diff(dsc.t)
         return run(prob, tr, dsc, (X, U), budget, pause), [step]
@@ -816,8 +822,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             sc, steps = run(coarse, tr, cd, shape_guess(name, cd)), []
         if not np.all(np.isfinite(sc.z)):
             raise RuntimeError(f"the coarse-grid solve diverged ({sc.status.value})")
-        steps.append({"problem": "coarse grid", "tf": float(problem.tf), "N": coarse.N, "status": sc.status.value,
-                      "cost": float(sc.cost.value(sc.z)), "iterations": sc.counters.iterations})
+        steps.append(_solve_step("coarse grid", sc))
         guess_fine = cont.transfer_guess(sc.result(name), disc)
         return run(problem, transcription, disc, guess_fine, budget, pause), steps
 
@@ -940,10 +945,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if disc is not user_disc and chosen.converged:
         start = solvers[id(chosen)]
         polished = run(problem, user_transcription, user_disc, (start.X, start.U))
-        chosen.steps.append({"problem": "polished", "tf": float(problem.tf), "N": problem.N,
-                             "max_substep": user_transcription.max_substep, "status": polished.status.value,
-                             "cost": float(polished.cost.value(polished.z)),
-                             "iterations": polished.counters.iterations})
+        chosen.steps.append(_solve_step("polished", polished, max_substep=user_transcription.max_substep))
         solvers[id(chosen)] = polished
         polished.message += (f"; polished on the transcription's own {user_transcription.max_substep:g} s substep, "
                              f"after {chosen.iterations} iterations at {WORK_SUBSTEP:g} s")

@@ -17,12 +17,18 @@ import numpy as np
 
 from _args import count
 from glidermpc import report_problem, solve_pullup
+from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
 from glidermpc.glider.continuation import transfer_guess
 from glidermpc.glider.guesses import pump_arc_guess
 from glidermpc.glider.pullup import rate_limit_time
 from glidermpc.glider.units import U_from_pump_rate_ccps
 from glidermpc.ocp.shooting import MultipleShooting
 
+
+
+#: The flags' types: a bad value is a one-line error naming the flag, as on the CLI.
+PUMP_CCPS = number("--pump-max-ccps", *PUMP_RANGE_CCPS, lo_open=True, unit="cc/s")
+TF_S = _tf_type()
 
 def scan(problem, starts):
     """The pump-arc starts' results (start time [s], status, cost), each coarse grid first."""
@@ -41,8 +47,8 @@ def scan(problem, starts):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pump-max-ccps", type=float, default=40.0, help="bound on |pump rate| [cc/s]")
-    ap.add_argument("--tf", type=float, nargs="+", default=[120.0, 300.0], help="final times [s]")
+    ap.add_argument("--pump-max-ccps", type=PUMP_CCPS, default=40.0, help="bound on |pump rate| [cc/s]")
+    ap.add_argument("--tf", type=TF_S, nargs="+", default=[120.0, 300.0], help="final times [s]")
     ap.add_argument("--starts", type=count(2), default=9, help="pump start times scanned (at least 2)")
     args = ap.parse_args()
     pump = U_from_pump_rate_ccps(args.pump_max_ccps)

@@ -19,14 +19,20 @@ import os
 import time
 
 from glidermpc import report_problem, solve_pullup
+from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
 from glidermpc.glider.pullup import STRATEGIES
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
 
+
+#: The flags' types: a bad value is a one-line error naming the flag, as on the CLI.
+PUMP_CCPS = number("--pump-max-ccps", *PUMP_RANGE_CCPS, lo_open=True, unit="cc/s")
+TF_S = _tf_type()
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pump-max-ccps", type=float, default=None, help="bound on |pump rate| [cc/s]")
-    ap.add_argument("--tf", type=float, nargs="+", default=[30, 60, 90, 120, 200, 300], help="final times [s]")
+    ap.add_argument("--pump-max-ccps", type=PUMP_CCPS, default=None, help="bound on |pump rate| [cc/s]")
+    ap.add_argument("--tf", type=TF_S, nargs="+", default=[30, 60, 90, 120, 200, 300], help="final times [s]")
     ap.add_argument("--multistart", action="store_true", help="compare each cost with multistart's")
     ap.add_argument("--every-start", action="store_true",
                     help="compare each cost with the cheapest of multistart's starts, each run alone to its end")

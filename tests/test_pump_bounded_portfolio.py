@@ -204,3 +204,14 @@ def test_the_pump_timing_scan_finds_a_branch_the_default_misses():
     assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
     scanned = r.attempts[0].steps
     assert sum(1 for s in scanned if s["problem"] == "pump arc") == 9
+
+
+def test_freeing_a_pump_the_problem_holds_is_refused(capsys, tmp_path):
+    from glidermpc.cli import main
+
+    with pytest.raises(ValueError, match="fixed-pump"):
+        solve_pullup(report_problem(fixed_pump=True), strategy="fixed-pump")
+    out = tmp_path / "s.json"
+    assert main(["pullup", "--fixed-pump", "--strategy", "fixed-pump", "--json", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--fixed-pump" in err and "\n" not in err and "Traceback" not in err and not out.exists()

@@ -673,6 +673,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
                          f"got {strategy!r}")
     pump_bounded = _keeps_the_cheapest(problem, "auto")
+    if guess is None and strategy == "fixed-pump" and 1 in problem.fixed_controls:
+        raise ValueError("strategy 'fixed-pump' frees a pump held at its constant rate, but this problem's pump "
+                         "is held throughout (fixed_pump, --fixed-pump): leave one of them out")
     if guess is None and strategy == "pump-arcs" and not pump_bounded:
         raise ValueError("strategy 'pump-arcs' scans a bounded pump's timings: give the problem a pump rate "
                          "bound (pump_max, --pump-max-ccps) and a free pump")

@@ -115,74 +115,77 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
     assert r.cost == pytest.approx(min(converged), rel=1e-6)
 
 
-@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3457652), (150.0, 1.2713482), (300.0, 1.2520827)])
-def test_bounded_pump_long_tf_costs(tf, cost):
-    # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf; the
-    # continuation's every step converges, and the cheapest of the four starts is kept
-    from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS
+@pytest.mark.parametrize("tf, cost, portfolio", [(61.0, 1.4155542, 1.4155542), (90.0, 1.3328991, 1.3457652),
+                                                 (150.0, 1.2638102, 1.2713482), (300.0, 1.2466734, 1.2520827)])
+def test_bounded_pump_long_tf_costs(tf, cost, portfolio):
+    # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf, and it is
+    # no dearer than the four-start portfolio (dive-then-climb, continuation, straight, the held
+    # pump) that the pump-timing start replaced (its measured costs, the third column)
+    from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS, PUMP_TIMING_CLIMB, rate_limit_time
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
-    r = solve_pullup(report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
-    assert r.status == "converged"
+    p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p, fly_out=False)
+    assert r.status == "converged" and r.strategy == "pump-timing"
     assert r.cost == pytest.approx(cost, rel=1e-6)
+    assert r.cost <= portfolio * (1 + 1e-7)
     assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
-    # every step of the walk converges; the last, on the problem itself, may be given up once
-    # it could not reach the cheapest start's cost
-    cont = _continuation_attempt(r)
-    assert all(s["status"] == "converged" for s in cont.steps[:-1])
-    assert cont.converged or (cont.stopped_early and "could not reach" in cont.message)
+    # the timings are solved over the pull-up's own length; a longer tf stretches their climb
+    timing = next(a for a in r.attempts if a.start == "pump-timing")
+    tf_ref = min(tf, rate_limit_time(p) + PUMP_TIMING_CLIMB)
+    scanned = [s for s in timing.steps if s["problem"] == "pump timing"]
+    assert len(scanned) >= 5 and all(s["tf"] == pytest.approx(tf_ref) for s in scanned)
+    stretched = [s for s in timing.steps if s["problem"] == "stretched"]
+    assert bool(stretched) == (tf > tf_ref)
+    assert all(0.0 < s["window"][0] < s["window"][1] < tf_ref and s["tf"] == tf for s in stretched)
 
 
-def test_transfer_keeps_the_arc_where_the_pump_sits_on_its_bound():
+def test_a_window_stretches_only_its_part_of_the_manoeuvre():
+    # 40 cc/s, 120 s onto 200 s with the window 50-90 s, where the pump is off its bound: before
+    # and after it the guess keeps its times (the same states at the same times from the start,
+    # and from the end), inside it the 40 s take 120 s, and the pump's rate falls by that factor
     from glidermpc.glider.continuation import transfer_guess
     from glidermpc.glider.units import U_from_pump_rate_ccps
     from glidermpc.ocp.shooting import MultipleShooting
 
     bound = U_from_pump_rate_ccps(40.0)
-    r = solve_pullup(report_problem(tf=60.0, pump_max=bound), fly_out=False)
-    U = r.U[:, 1]
-    on = np.abs(np.abs(U) - bound) <= 1e-6 * bound
-    arc = r.t[on].max() - r.t[on].min()
-    assert 20.0 < arc < 40.0            # some 30 s: the net-weight change at the pump's rate
-    disc = MultipleShooting().discretize(report_problem(tf=240.0, N=400, pump_max=bound))
-    X, Ug = transfer_guess(r, disc)
-    on_new = np.abs(np.abs(Ug[:, 1]) - bound) <= 1e-6 * bound
-    # the same arc at the same rate, on the new grid's spacing (0.6 s); not stretched fourfold
-    assert disc.t[on_new].max() - disc.t[on_new].min() == pytest.approx(arc, abs=2 * 0.6)
-    assert np.all(np.abs(Ug[:, 1]) <= bound * (1 + 1e-12))
-    # the states at the new grid follow the same path: the end of the arc at the same Wt
-    assert X[0] == pytest.approx(r.X[0]) and X[-1] == pytest.approx(r.X[-1])
-    assert X[:, 2].max() == pytest.approx(r.X[:, 2].max(), rel=1e-2)
+    r = solve_pullup(report_problem(tf=120.0, N=120, pump_max=bound), strategy="pump-timing", fly_out=False)
+    window = (r.t >= 50.0) & (r.t <= 90.0)
+    assert np.all(np.abs(r.U[window, 1]) < bound * (1 - 1e-3))
+    disc = MultipleShooting().discretize(report_problem(tf=200.0, N=200, pump_max=bound))
+    X, U = transfer_guess(r, disc, window=(50.0, 90.0))
+    early, late = disc.t < 50.0, disc.t > 90.0 + 80.0
+    assert np.allclose(X[early][1:], r.X[1:50], rtol=0, atol=1e-12)
+    assert np.allclose(X[late][:-1], r.X[91:-1], rtol=0, atol=1e-12)
+    assert np.allclose(U[late][:, 1], r.U[91:, 1], rtol=0, atol=1e-15)
+    inside = (disc.t > 51.0) & (disc.t < 90.0 + 79.0)
+    old_time = 50.0 + (disc.t[inside] - 50.0) * 40.0 / 120.0
+    assert np.allclose(X[inside], np.stack([np.interp(old_time, r.t, r.X[:, i]) for i in range(3)], 1),
+                       rtol=0, atol=1e-12)
+    # the rate's factor changes over the old interval at each edge of the window (3 s here)
+    within = (disc.t[inside] > 53.0) & (disc.t[inside] < 167.0)
+    assert np.allclose(U[inside, 1][within], np.interp(old_time, r.t, r.U[:, 1])[within] * 40.0 / 120.0,
+                       rtol=0, atol=1e-15)
+    assert X[0] == pytest.approx(disc.problem.x0) and X[-1] == pytest.approx(disc.problem.xf)
 
 
-def test_transfer_without_a_bound_on_it_stretches_evenly():
-    from glidermpc.glider.continuation import transfer_guess
-    from glidermpc.ocp.shooting import MultipleShooting
-
-    r = solve_pullup(report_problem(tf=60.0), fly_out=False)
-    disc = MultipleShooting().discretize(report_problem(tf=120.0, N=100))
-    X, U = transfer_guess(r, disc)
-    assert np.allclose(X[1:-1], r.X[1:-1], rtol=0, atol=1e-12)       # the same fractions of tf
-    assert np.allclose(U[:, 1], r.U[:, 1] / 2, rtol=0, atol=1e-15)   # the pump's rate halves
-    assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
-
-
-@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8518697), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4080652)])
+@pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])
 def test_slow_pump_continuation_anchors_above_the_rate_limit(ccps, tf, cost):
     # a 20 cc/s pump needs 61.5 s (10 cc/s: 123 s), past the 40 s anchor: continuation starts
     # just above the bound, from the straight line (its constant pump is the bound's flat-out
-    # one) and converges there; measured costs, with the floor
+    # one) and converges there; measured costs, with the floor, no cheaper than the default's
     from glidermpc.glider.pullup import ANCHOR_RATE_FACTOR, rate_limit_time
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
     p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(ccps))
-    r = solve_pullup(p, fly_out=False)
+    r = solve_pullup(p, strategy="continuation", fly_out=False)
     assert r.status == "converged"
     assert r.cost == pytest.approx(cost, rel=1e-6)
     steps = _continuation_attempt(r).steps
     assert steps[0]["tf"] == pytest.approx(ANCHOR_RATE_FACTOR * rate_limit_time(p))
     assert steps[0]["start"] == "straight"
     assert all(s["status"] == "converged" for s in steps)
+    assert solve_pullup(p, fly_out=False).cost <= r.cost * (1 + 1e-7)
 
 
 @pytest.mark.slow

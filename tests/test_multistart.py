@@ -15,6 +15,7 @@ import pytest
 
 from glidermpc.glider.pullup import (MULTISTART_TRIAL_ITERATIONS, STRATEGIES, Attempt, guess_for_shape,
                                      report_problem, solve_pullup)
+from glidermpc.glider.start_rule import SCANNING_STRATEGIES
 from glidermpc.verify import certify_schedule
 
 R = 100.0          # the report's Ralpha = RU
@@ -40,7 +41,8 @@ def _scaled_target_error(result):
 def test_every_start_is_recorded(multistart30):
     r = multistart30
     starts = [a.start for a in r.attempts]
-    assert starts == list(STRATEGIES["multistart"]) and len(set(starts)) >= 8
+    # every start of the table but the pump-timing scan, which needs a pump rate bound
+    assert starts == [n for n in STRATEGIES["multistart"] if n not in SCANNING_STRATEGIES] and len(set(starts)) >= 8
     for a in r.attempts:
         assert isinstance(a, Attempt)
         assert a.status in ("converged", "max_iterations", "infeasible", "solver_failed", "guess_failed")
@@ -177,7 +179,8 @@ def test_cli_multistart_json_has_the_attempts(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "starts      8 tried" in out and "branches    1: J = " in out
     d = json.loads(path.read_text())
-    assert len(d["attempts"]) == 8 and {a["start"] for a in d["attempts"]} == set(STRATEGIES["multistart"])
+    assert len(d["attempts"]) == 8
+    assert {a["start"] for a in d["attempts"]} == set(STRATEGIES["multistart"]) - set(SCANNING_STRATEGIES)
     costs = sorted(b["cost"] for b in d["counters"]["branches"])
     assert d["cost"] == pytest.approx(costs[0], rel=1e-6) and len(costs) >= 2
 

@@ -16,7 +16,7 @@ def test_the_held_pump_leads_to_a_cheaper_branch_even_where_it_cannot_be_flown()
     # glider flying (the held problem is infeasible), yet its iterate, freed, converges on a
     # branch 4.6 % cheaper than the shaped start's
     p = report_problem(tf=150.0, pump_max=U_from_pump_rate_ccps(40.0))
-    r = solve_pullup(p)
+    r = solve_pullup(p, strategy="fixed-pump")
     assert r.status == "converged" and r.strategy == "fixed-pump"
     held = next(a for a in r.attempts if a.start == "fixed-pump").steps[0]
     assert held["problem"] == "pump held" and held["status"] != "converged"
@@ -89,11 +89,12 @@ def test_a_start_far_from_feasible_is_not_judged_by_its_cost():
 @pytest.mark.parametrize("ccps, tf", [(40.0, 300.0), (20.0, 100.0), (20.0, 300.0)])
 def test_the_default_is_no_dearer_than_any_of_its_starts_run_to_the_end(ccps, tf):
     # the default gives each start a trial budget and runs on only those that could still win;
-    # each start run alone to its end must find nothing cheaper
+    # each of its starts, and each of the four it replaced, run alone to its end must find
+    # nothing cheaper
     p = report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(ccps))
     r = solve_pullup(p, fly_out=False)
     assert r.status == "converged"
-    for name in PUMP_BOUNDED_STARTS:
+    for name in PUMP_BOUNDED_STARTS + ("continuation", "straight", "fixed-pump"):
         alone = solve_pullup(p, strategy=name, fly_out=False)
         if alone.status == "converged":
             assert r.cost <= alone.cost * (1 + 1e-6), name
@@ -104,7 +105,7 @@ def test_the_straight_line_settles_on_a_coarse_grid_first():
     from glidermpc.glider.pullup import COARSE_GRID_FACTOR
 
     p = report_problem(tf=61.0, pump_max=U_from_pump_rate_ccps(40.0))
-    r = solve_pullup(p, fly_out=False)
+    r = solve_pullup(p, strategy="straight", fly_out=False)
     straight = next(a for a in r.attempts if a.start == "straight")
     coarse = straight.steps[-1]
     assert coarse["problem"] == "coarse grid" and coarse["N"] == p.N // COARSE_GRID_FACTOR
@@ -117,11 +118,11 @@ def test_the_straight_line_settles_on_a_coarse_grid_first():
 @pytest.mark.slow
 def test_the_coarse_grid_first_reaches_a_cheaper_branch(monkeypatch):
     # 40 cc/s, tf = 120 s: the straight line on the fine grid alone ends at 1.2888728, through
-    # the coarse grid at 1.2844988, the cheapest any start has reached there
+    # the coarse grid at 1.2844988
     import glidermpc.glider.pullup as pullup
 
     p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
-    r = solve_pullup(p, fly_out=False)
+    r = solve_pullup(p, strategy="straight", fly_out=False)
     assert r.status == "converged" and r.strategy == "straight"
     monkeypatch.setattr(pullup, "COARSE_FIRST_STARTS", ())
     fine = solve_pullup(p, strategy="straight", fly_out=False)
@@ -130,12 +131,12 @@ def test_the_coarse_grid_first_reaches_a_cheaper_branch(monkeypatch):
 
 
 def test_the_kept_start_is_polished_on_the_problems_own_integration():
-    # 20 cc/s, tf = 100 s (1 s intervals): the starts integrate with a 0.5 s substep, the kept
+    # 40 cc/s, tf = 200 s (2 s intervals): the starts integrate with a 0.5 s substep, the kept
     # one is polished with the transcription's 0.1 s, and the result is a stationary point there
     from glidermpc.glider.pullup import WORK_SUBSTEP
     from glidermpc.ocp.scp import SCPSettings
 
-    p = report_problem(tf=100.0, pump_max=U_from_pump_rate_ccps(20.0))
+    p = report_problem(tf=200.0, pump_max=U_from_pump_rate_ccps(40.0))
     r = solve_pullup(p, fly_out=False)
     assert r.status == "converged" and r.disc.transcription.max_substep == 0.1
     kept = next(a for a in r.attempts if a.start == r.strategy)
@@ -181,29 +182,30 @@ def test_a_pump_arc_guess_runs_the_pump_flat_out_from_its_start():
 def test_the_pump_timing_scan_needs_a_bounded_free_pump(capsys):
     from glidermpc.cli import main
 
-    for problem in (report_problem(), report_problem(pump_max=U_from_pump_rate_ccps(40.0), fixed_pump=True)):
-        with pytest.raises(ValueError, match="pump-arcs"):
-            solve_pullup(problem, strategy="pump-arcs")
-    assert main(["pullup", "--strategy", "pump-arcs"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "pump-arcs" in err and "--pump-max-ccps" in err and "\n" not in err and "Traceback" not in err
+    for strategy in ("pump-arcs", "pump-timing"):
+        for problem in (report_problem(), report_problem(pump_max=U_from_pump_rate_ccps(40.0), fixed_pump=True)):
+            with pytest.raises(ValueError, match=strategy):
+                solve_pullup(problem, strategy=strategy)
+        assert main(["pullup", "--strategy", strategy]) == 2
+        err = capsys.readouterr().err.strip()
+        assert strategy in err and "--pump-max-ccps" in err and "\n" not in err and "Traceback" not in err
 
 
 @pytest.mark.slow
-def test_the_pump_timing_scan_finds_a_branch_the_default_misses():
-    # 40 cc/s, tf = 120 s: nine timings, each solved to its end; the cheapest is 0.6 % below the
-    # default's, and it keeps the pump within its rate and the speed floor, and flies out
+def test_the_default_reaches_the_branch_of_the_nine_timing_scan():
+    # 40 cc/s, tf = 120 s: nine timings, each solved to its end, an independent look for the
+    # cheapest branch: the default, with five timings ranked on the coarse grid, ends on it; and
+    # it keeps the pump within its rate and the speed floor, and flies out
     p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
-    default = solve_pullup(p, fly_out=False)
-    r = solve_pullup(p, strategy="pump-arcs")
+    default = solve_pullup(p)
+    r = solve_pullup(p, strategy="pump-arcs", fly_out=False)
     assert r.status == "converged" and r.strategy == "pump-arcs"
-    assert r.cost < default.cost * (1 - 3e-3)
-    assert np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
-    assert r.X[:, 0].min() >= p.x_lo[0] * (1 - 1e-6)
-    err = r.flyout["target_error"]
-    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
-    scanned = r.attempts[0].steps
-    assert sum(1 for s in scanned if s["problem"] == "pump arc") == 9
+    assert sum(1 for s in r.attempts[0].steps if s["problem"] == "pump arc") == 9
+    assert default.status == "converged" and default.cost <= r.cost * (1 + 1e-6)
+    assert np.abs(pump_rate_ccps_from_U(default.control_at(default.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
+    assert default.X[:, 0].min() >= p.x_lo[0] * (1 - 1e-6)
+    err = default.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(default.model.state_names, default.model.x_scale)) < 1e-6
 
 
 def test_freeing_a_pump_the_problem_holds_is_refused(capsys, tmp_path):

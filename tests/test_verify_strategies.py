@@ -15,6 +15,7 @@ import pytest
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.guesses import GUESS_SHAPES
 from glidermpc.glider.pullup import STRATEGIES, guess_for_shape, report_problem, solve_pullup
+from glidermpc.glider.start_rule import SCANNING_STRATEGIES
 from glidermpc.verify import certify, scp_costates
 
 #: Every guess shape at two final times through the certificate: a verification sweep, run with the slow tests.
@@ -24,14 +25,15 @@ SHAPES = tuple(GUESS_SHAPES)               # every initial-guess shape of the re
 #: Strategy starts that are solves of their own (continuation in tf, the held-pump optimum), not
 #: guess shapes: their result is a converged schedule, not an initial guess to certify.
 SOLVED_STARTS = {"continuation", "fixed-pump"}
-#: The scan of a bounded pump's timings: solves of its own too, only under a pump bound.
-SCANS = {"pump-arcs"}
+#: The scans of a bounded pump's timings: solves of their own too, only under a pump bound.
+SCANS = set(SCANNING_STRATEGIES)
 
 
 def test_every_strategy_shape_is_covered():
     starts = {s for shapes in STRATEGIES.values() for s in shapes}
     assert starts - SOLVED_STARTS - SCANS <= set(SHAPES)     # every shape a strategy tries is tested here
-    assert set(STRATEGIES["multistart"]) == set(SHAPES) | SOLVED_STARTS   # multistart tries them all
+    # multistart tries them all, and the default's pump-timing start where a pump bound makes one
+    assert set(STRATEGIES["multistart"]) == set(SHAPES) | SOLVED_STARTS | {"pump-timing"}
     prob = report_problem(tf=30.0)
     disc = MultipleShooting().discretize(prob)
     for name in SOLVED_STARTS | SCANS:

@@ -91,10 +91,11 @@ def _held_intervals(result):
     return on[:-1] & on[1:] if U.shape[0] == result.t.size else on
 
 
-def _time_map(result, tf1):
+def _time_map(result, tf1, window=None):
     """Old times as a function of the new: the intervals where a rate control sits on its
     bound keep their duration and the others share the change of tf; uniform stretching when
-    there are none (or they alone would outlast ``tf1``).
+    there are none (or they alone would outlast ``tf1``). With ``window`` = (t1, t2) [s of the
+    old time], only the free intervals within it share the change (the rest keep their times).
 
     Returns ``(new node times, node factor)``: the old grid's nodes on the new time axis, and
     at each old node the ratio d(old time)/d(new time) by which rates scale there.
@@ -103,20 +104,23 @@ def _time_map(result, tf1):
     tf0 = float(t[-1])
     dt = np.diff(t)
     held = _held_intervals(result)
-    t_held = float(dt[held].sum())
-    free = tf0 - t_held
-    stretch = (tf1 - t_held) / free if free > 0.0 else -1.0
-    if t_held == 0.0 or tf1 == tf0 or not stretch > 0.0:
+    stretched = ~held
+    if window is not None:
+        stretched &= (t[:-1] >= window[0]) & (t[1:] <= window[1])
+    t_fixed = float(dt[~stretched].sum())
+    free = tf0 - t_fixed
+    stretch = (tf1 - t_fixed) / free if free > 0.0 else -1.0
+    if (window is None and t_fixed == 0.0) or tf1 == tf0 or not stretch > 0.0:
         return t * (tf1 / tf0), np.full(t.size, tf0 / tf1)
-    new_dt = np.where(held, 1.0, stretch) * dt
+    new_dt = np.where(stretched, stretch, 1.0) * dt
     t_new = np.concatenate([[0.0], np.cumsum(new_dt)]) * (tf1 / new_dt.sum())
-    touches = np.zeros(t.size, bool)         # a node at an end of a held interval stays on the bound
-    touches[:-1] |= held
-    touches[1:] |= held
-    return t_new, np.where(touches, 1.0, 1.0 / stretch)
+    kept = np.zeros(t.size, bool)            # a node at an end of a kept interval keeps its rate
+    kept[:-1] |= ~stretched
+    kept[1:] |= ~stretched
+    return t_new, np.where(kept, 1.0, 1.0 / stretch)
 
 
-def transfer_guess(result, disc):
+def transfer_guess(result, disc, window=None):
     """A solved trajectory moved onto another discretisation, stretched to its tf.
 
     The arcs where a bounded rate control sits on its bound keep their duration (a pump on
@@ -128,6 +132,10 @@ def transfer_guess(result, disc):
         A solution of the same model (any tf, any grid, any transcription).
     disc : Discretization
         The target discretisation; its problem's fixed controls are imposed on the guess.
+    window : tuple of float, optional
+        ``(t1, t2)`` [s, the result's time]: only this part of the manoeuvre takes up the change
+        of tf, and the rest keeps its times (the climb of a long pump-bounded pull-up, whose
+        early part and final recovery do not change with tf).
 
     Returns
     -------
@@ -137,7 +145,7 @@ def transfer_guess(result, disc):
     prob = disc.problem
     tf1 = float(prob.tf)
     t_old = np.asarray(result.t, float)
-    t_map, factor = _time_map(result, tf1)
+    t_map, factor = _time_map(result, tf1, window)
     s_nodes = np.interp(disc.t, t_map, t_old)            # old time of each new node
     X = _interp_columns(s_nodes, t_old, np.asarray(result.X, float))
     t_u_old = np.asarray(result.disc.t_u, float)

@@ -16,7 +16,7 @@ from glidermpc.checks import real
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.models import PointMassModel, RigidBodyModel, WithPosition
 from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
-from glidermpc.glider.start_rule import keeps_the_cheapest
+from glidermpc.glider.start_rule import SCANNING_STRATEGIES, keeps_the_cheapest
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
@@ -52,12 +52,14 @@ STRATEGIES = {
     "straight": ("straight",),
     "continuation": ("continuation",),
     "multistart": ("dive-then-climb", "straight", "shallow-dive", "deep-dive", "light-first", "long-dive",
-                   "continuation", "fixed-pump"),  # keep the best
+                   "continuation", "fixed-pump", "pump-timing"),  # keep the best; pump-timing under a pump bound
 }
 STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name not in STRATEGIES})
 # a bounded pump's timings scanned, each solved to its end (PUMP_ARC_TIMINGS): slower than the
 # default, and cheaper in 10 of 16 cases measured (benchmarks/bench_branch_scan.py)
 STRATEGIES["pump-arcs"] = ("pump-arcs",)
+# a bounded pump's timings solved at the pull-up's own length, the cheapest stretched to tf
+STRATEGIES["pump-timing"] = ("pump-timing",)
 
 #: The starts of the default strategy where the pump's rate is bounded (point mass), run side
 #: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
@@ -72,7 +74,7 @@ STRATEGIES["pump-arcs"] = ("pump-arcs",)
 #: cheaper, 3 dearer, and the 16 took 35.5 s against about 29 s, so it is not one of these.
 #: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
 #: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
-PUMP_BOUNDED_STARTS = ("dive-then-climb", "continuation", "straight", "fixed-pump")
+PUMP_BOUNDED_STARTS = ("pump-timing", "dive-then-climb")
 
 #: Starts that, under a bounded pump rate, are solved first on a grid
 #: :data:`COARSE_GRID_FACTOR` times coarser over the same tf, then moved onto the problem's
@@ -110,6 +112,33 @@ PUMP_ARC_TIMINGS = 9
 
 #: Iterations of each timing's coarse-grid solve in ``pump-arcs`` [-]: it only makes a guess.
 PUMP_ARC_ITERATIONS = 100
+
+#: The ``pump-timing`` start poses the pull-up proper over the rate-limit time plus this [s]
+#: (or over tf, if shorter). A bounded pump's optimum beyond it keeps its dive, pump arc and
+#: lowest speed, and spends the extra time in a slow climb before the final recovery: the
+#: cheapest solutions found at 40 cc/s reach their lowest speed at 50-62 s for tf = 120-300 s.
+PUMP_TIMING_CLIMB = 90.0
+
+#: Pump timings the ``pump-timing`` start solves on the coarse grid at that length [-], evenly
+#: from 0 to the length less the rate-limit time ...
+PUMP_TIMING_SAMPLES = 5
+
+#: Where tf is within that length, the spacing of the timings is halved this many times around
+#: the cheapest [-].
+PUMP_TIMING_REFINEMENTS = 2
+
+#: ... and how many of them, the cheapest, go on to the problem's grid [-] (the coarse grid's
+#: cheapest was not the fine grid's in 3 of 16 cases measured).
+PUMP_TIMING_KEPT = 2
+
+#: Where ``pump-timing`` stretches its reference to a longer tf: from this long after the
+#: reference's lowest speed [s] ...
+STRETCH_AFTER_LOWEST_SPEED = 15.0
+
+#: ... to this long before its end [s] (the final recovery to the end glide keeps its times).
+#: The kept cost at 40 cc/s, 300 s, was the same to 7 digits for windows of 60-100, 70-100,
+#: 75-95 and 80-90 s of the 120 s reference.
+STRETCH_BEFORE_END = 25.0
 
 #: Iterations of the held-pump solve behind the ``fixed-pump`` start [-]. Its iterate is only
 #: a guess: measured under pump bounds of 10-40 cc/s (tf 90-300 s), 15 iterations lead the
@@ -567,6 +596,8 @@ def _keeps_the_cheapest(problem, strategy) -> bool:
 def _start_names(problem, strategy, table):
     rigid = isinstance(problem.model, RigidBodyModel)
     names = list(table[strategy])
+    if strategy == "multistart" and not _keeps_the_cheapest(problem, "auto"):
+        names = [n for n in names if n not in SCANNING_STRATEGIES]   # no free, bounded pump arc to time
     if strategy != "auto":
         return names
     if _keeps_the_cheapest(problem, strategy):
@@ -676,8 +707,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if guess is None and strategy == "fixed-pump" and 1 in problem.fixed_controls:
         raise ValueError("strategy 'fixed-pump' frees a pump held at its constant rate, but this problem's pump "
                          "is held throughout (fixed_pump, --fixed-pump): leave one of them out")
-    if guess is None and strategy == "pump-arcs" and not pump_bounded:
-        raise ValueError("strategy 'pump-arcs' scans a bounded pump's timings: give the problem a pump rate "
+    if guess is None and strategy in SCANNING_STRATEGIES and not pump_bounded:
+        raise ValueError(f"strategy {strategy!r} scans a bounded pump's timings: give the problem a pump rate "
                          "bound (pump_max, --pump-max-ccps) and a free pump")
     if settings is None:
         settings = default_settings(problem)
@@ -733,13 +764,14 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         tr = MultipleShooting(max_substep=d["max_substep"][kind])
         anchor_disc = tr.discretize(anchor_problem)
         tried = []
-        firsts = [n for n in _start_names(anchor_problem, "auto", table) if n != "continuation"]
-        if anchor > ANCHOR_TF[kind] and "straight" in firsts:
+        shapes = RIGID_GUESS_SHAPES if rigid else GUESS_SHAPES
+        firsts = [n for n in _start_names(anchor_problem, "auto", table) if n in shapes]
+        firsts += [] if "straight" in firsts else ["straight"]
+        if anchor > ANCHOR_TF[kind]:
             # an anchor at the rate limit: the pump runs nearly flat out, which is the straight
             # line's constant pump (10 cc/s, 126 s: 22 iterations, 0.15 s, where the shaped
             # start took 83 to a dearer branch, 1.9 s)
-            firsts.remove("straight")
-            firsts.insert(0, "straight")
+            firsts = ["straight"] + [n for n in firsts if n != "straight"]
         for first in firsts:
             try:
                 sa = run(anchor_problem, tr, anchor_disc, guess_for_shape(first, anchor_disc), d["max_iterations"])
@@ -782,11 +814,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         U[:, 1] = np.gradient(X[:, 2], dsc.t) if U.shape[0] == dsc.n_nodes else np.diff(X[:, 2]) / np.diff(dsc.t)
         return run(prob, tr, dsc, (X, U), budget, pause), [step]
 
-    def coarse_grid():
-        """The problem on a grid :data:`COARSE_GRID_FACTOR` times coarser over the same tf, with
-        its transcription and discretisation: integrated as coarsely as continuation's steps,
-        since its solves only make guesses."""
-        coarse = cont.problem_at_tf(problem, problem.tf, N=problem.N // COARSE_GRID_FACTOR)
+    def coarse_grid(tf=None):
+        """The problem on a grid :data:`COARSE_GRID_FACTOR` times coarser over the same tf (or
+        ``tf``), with its transcription and discretisation: integrated as coarsely as
+        continuation's steps, since its solves only make guesses."""
+        coarse = cont.problem_at_tf(problem, problem.tf if tf is None else tf, N=problem.N // COARSE_GRID_FACTOR)
         tr = transcription
         if isinstance(tr, MultipleShooting):
             substep = max(tr.max_substep, cont.CONTINUATION_DEFAULTS["max_substep"][kind])
@@ -814,6 +846,62 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if best is None:
             raise RuntimeError(f"none of {PUMP_ARC_TIMINGS} pump timings converged")
         return best[1], steps
+
+    def pump_timing_start(budget, pause=None):
+        """:data:`PUMP_TIMING_SAMPLES` pump timings solved on the coarse grid over the pull-up's
+        own length (:data:`PUMP_TIMING_CLIMB`), the :data:`PUMP_TIMING_KEPT` cheapest stretched
+        in their climb to tf and solved to their end on the problem's grid; the cheaper."""
+        arc = rate_limit_time(problem)
+        tf_ref = min(problem.tf, arc + PUMP_TIMING_CLIMB)
+        coarse, tr, cd = coarse_grid(tf_ref)
+        ranked, steps = [], []
+
+        def timing(start):
+            sc = run(coarse, tr, cd, pump_arc_guess(cd, float(start)), PUMP_ARC_ITERATIONS)
+            step = _solve_step("pump timing", sc, pump_start=float(start))
+            steps.append(step)
+            if np.all(np.isfinite(sc.z)):
+                # a guess only: one still crawling, but nearly feasible, ranks by its cost
+                ranked.append((sc.defect_norm > REACH_DEFECT, step["cost"], len(ranked), sc, float(start)))
+
+        spacing = (tf_ref - arc) / (PUMP_TIMING_SAMPLES - 1)
+        for start in np.linspace(0.0, tf_ref - arc, PUMP_TIMING_SAMPLES):
+            timing(start)
+        stretched = problem.tf > tf_ref
+        for level in range(PUMP_TIMING_REFINEMENTS if not stretched and spacing > 0.0 else 0):
+            # not stretched, the coarse grid ranks the problem's own timings: halve the spacing
+            # around the cheapest
+            half = spacing / 2 ** (level + 1)
+            centre = min(ranked)[4] if ranked else None
+            for start in () if centre is None else (centre - half, centre + half):
+                if 0.0 <= start <= tf_ref - arc:
+                    timing(start)
+        if not ranked:
+            raise RuntimeError(f"none of {PUMP_TIMING_SAMPLES} pump timings could be solved on the coarse grid")
+        full = coarse_grid() if stretched else None
+        best = None
+        for _, _, _, sc, _ in sorted(ranked)[:PUMP_TIMING_KEPT]:
+            ref = sc.result("pump-timing")
+            if stretched:
+                lowest = float(ref.t[np.argmin(ref.X[:, 0])])
+                end = tf_ref - STRETCH_BEFORE_END
+                window = (min(lowest + STRETCH_AFTER_LOWEST_SPEED, end), end)
+                # the stretched climb settles on the coarse grid over tf first (10 cc/s, 300 s:
+                # 2.5 s in all, against 3.5 s straight onto the problem's grid)
+                sw = run(*full, cont.transfer_guess(ref, full[2], window), PUMP_ARC_ITERATIONS)
+                steps.append(_solve_step("stretched", sw, window=window))
+                ref = sw.result("pump-timing") if np.all(np.isfinite(sw.z)) else None
+            guess_fine = cont.transfer_guess(ref, disc) if ref is not None else None
+            if guess_fine is None:
+                continue
+            sf = run(problem, transcription, disc, guess_fine, budget)
+            steps.append(_solve_step("problem's grid", sf))
+            if best is None or (sf.status is Status.CONVERGED, -sf.cost.value(sf.z)) > \
+                    (best.status is Status.CONVERGED, -best.cost.value(best.z)):
+                best = sf
+        if best is None:
+            raise RuntimeError("the stretched pump timings diverged on the coarse grid")
+        return best, steps
 
     def coarse_first(name, budget, pause=None):
         """The start ``name`` solved to its end on a coarser grid over the same tf, then moved
@@ -873,6 +961,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 s, steps = continuation_start(budget, pause)
             elif name == "pump-arcs":
                 s, steps = pump_arcs_start(budget, pause)
+            elif name == "pump-timing":
+                s, steps = pump_timing_start(budget, pause)
             elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= 10:
                 s, steps = coarse_first(name, budget, pause)
             elif name == "fixed-pump":

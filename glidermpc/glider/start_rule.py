@@ -8,7 +8,7 @@ from __future__ import annotations
 __all__ = ["keeps_the_cheapest", "several_solves", "SCANNING_STRATEGIES"]
 
 #: Strategies that are one start made of many solves (a scan of the pump's timing).
-SCANNING_STRATEGIES = ("pump-arcs",)
+SCANNING_STRATEGIES = ("pump-arcs", "pump-timing")
 
 
 def keeps_the_cheapest(strategy: str, point_mass: bool, pump_rate_bounded: bool, pump_held: bool) -> bool:

@@ -20,7 +20,13 @@ from glidermpc.glider.guesses import dive_then_climb_guess
 from glidermpc.glider.pullup import report_problem, solve_pullup
 
 
-def casadi_peer(problem, disc, guess):
+def casadi_peer(problem, disc, guess, ipopt_options=None):
+    """The problem's multiple-shooting NLP in CasADi, solved by IPOPT: ``(build seconds, run)``.
+
+    ``run()`` solves from ``guess`` and returns ``(seconds, cost, iterations, X)``. The state and
+    control bounds are the problem's own (the first and last nodes fixed); ``ipopt_options``
+    are added to IPOPT's (``{"bound_push": ...}``).
+    """
     import casadi as ca
 
     p = problem.model.params
@@ -30,12 +36,14 @@ def casadi_peer(problem, disc, guess):
     CL = p.CLa * u[0]
     f = ca.Function("f", [x, u], [ca.vertcat(-x[2] * ca.sin(x[1]) - (p.CD0 + p.K * CL ** 2) * k * x[0] ** 2,
                                              (CL * k * x[0] ** 2 - x[2] * ca.cos(x[1])) / x[0], u[1])])
-    N, ns, h = problem.N, disc.substeps, disc.h
+    N, h = problem.N, disc.h
+    substeps = np.broadcast_to(disc.substeps, (N,))
     X = ca.MX.sym("X", 3, N + 1)
     U = ca.MX.sym("U", 2, N + 1)
     g, J = [X[:, 0] - problem.x0, X[:, N] - problem.xf], 0
     for i in range(N):
-        xx, dt = X[:, i], h[i] / ns
+        xx, ns = X[:, i], int(substeps[i])
+        dt = h[i] / ns
         for s in range(ns):
             ui = [(1 - (s + c) / ns) * U[:, i] + (s + c) / ns * U[:, i + 1] for c in (0, 0.5, 1)]
             k1 = f(xx, ui[0]); k2 = f(xx + dt / 2 * k1, ui[1]); k3 = f(xx + dt / 2 * k2, ui[1]); k4 = f(xx + dt * k3, ui[2])
@@ -45,16 +53,21 @@ def casadi_peer(problem, disc, guess):
             a, b = U[j, i], U[j, i + 1]
             J += 0.5 * problem.R[j] * h[i] * (a * a + a * b + b * b) / 3
     z = ca.vertcat(ca.vec(X), ca.vec(U))
+    finite = lambda v: np.clip(np.asarray(v, float), -1e20, 1e20)  # noqa: E731
+    lbx = np.concatenate([np.tile(finite(problem.x_lo), N + 1), np.tile(finite(problem.u_lo), N + 1)])
+    ubx = np.concatenate([np.tile(finite(problem.x_hi), N + 1), np.tile(finite(problem.u_hi), N + 1)])
+    options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"}
+    options.update({f"ipopt.{key}": value for key, value in (ipopt_options or {}).items()})
     t0 = time.perf_counter()
-    solver = ca.nlpsol("peer", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)},
-                       {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"})
+    solver = ca.nlpsol("peer", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, options)
     build = time.perf_counter() - t0
     z0 = np.concatenate([guess[0].ravel(), guess[1].ravel()])
 
     def run():
         t = time.perf_counter()
-        r = solver(x0=z0, lbg=0, ubg=0)
-        return time.perf_counter() - t, float(r["f"]), solver.stats()["iter_count"]
+        r = solver(x0=z0, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
+        sol = np.asarray(r["x"]).ravel()
+        return time.perf_counter() - t, float(r["f"]), solver.stats()["iter_count"], sol[:3 * (N + 1)].reshape(N + 1, 3)
 
     return build, run
 

@@ -63,17 +63,16 @@ STRATEGIES["pump-timing"] = ("pump-timing",)
 
 #: The starts of the default strategy where the pump's rate is bounded (point mass), run side
 #: by side as in multistart, keeping the cheapest converged. Such a pump turns the pull-up into
-#: bang-bang arcs whose timing has several local optima: a late pull-up after a long dive, which
-#: continuation in tf follows, and an early one followed by a long climb. Measured over 10-40
-#: cc/s and tf up to 300 s, with the forward-flight floor (16 cases,
-#: benchmarks/bench_long_manoeuvres.py --multistart --every-start): the kept cost equals
-#: multistart's, and the cheapest of multistart's 8 starts each run alone to its end, in all
-#: 16. Each of the four is the kept one somewhere; light-first, once a fifth, never was. A scan
-#: of nine pump timings (benchmarks/bench_branch_scan.py) finds cheaper branches in 10 of the
-#: 16, by 0.13-0.86 %; with the scan as a start in place of straight and the held pump, 7 got
-#: cheaper, 3 dearer, and the 16 took 35.5 s against about 29 s, so it is not one of these.
-#: The shaped start goes first: it calls an infeasible request so within a few iterations (a 5
-#: cc/s pump at tf = 30 s: 11 iterations, 0.1 s), and the others are then not tried.
+#: bang-bang arcs with many local optima, a family in when the pump runs and where the speed
+#: touches its floor (held at the nodes, each touch point on the grid is a minimum of its own:
+#: benchmarks/bench_branch_ipopt.py). ``pump-timing`` searches that family; the shaped start,
+#: second, calls an infeasible request so within a few iterations (a 5 cc/s pump at tf = 30 s:
+#: 11 iterations, 0.1 s). Measured over 10-40 cc/s and tf up to 300 s, with the forward-flight
+#: floor (16 cases, one run alternating with the four starts this replaced, dive-then-climb,
+#: continuation, straight and the held pump freed): 10 cheaper by 0.13-0.96 %, 6 equal, 19.8 s
+#: in all against 20.2-22.2 s. A scan of nine timings each solved to its end
+#: (benchmarks/bench_branch_scan.py, ``pump-arcs``) is cheaper in 3 of the 16, by 0.02-0.16 %
+#: (before, in 10, by 0.13-0.86 %), dearer in 2 and equal in 11.
 PUMP_BOUNDED_STARTS = ("pump-timing", "dive-then-climb")
 
 #: Starts that, under a bounded pump rate, are solved first on a grid
@@ -106,29 +105,33 @@ WORK_SUBSTEP = 0.5
 WORK_MIN_INTERVAL = 1.0
 
 #: Pump timings the ``pump-arcs`` strategy tries [-], evenly from 0 to tf less the rate-limit
-#: time (:func:`~glidermpc.glider.guesses.pump_arc_guess`); nine found branches 0.13-0.86 %
-#: cheaper than the default's in 10 of 16 cases, five missed the cheapest at 40 cc/s, 120 s.
+#: time (:func:`~glidermpc.glider.guesses.pump_arc_guess`), each solved to its end: an
+#: exhaustive check of the default's ``pump-timing`` search, 1.5-3x slower.
 PUMP_ARC_TIMINGS = 9
 
-#: Iterations of each timing's coarse-grid solve in ``pump-arcs`` [-]: it only makes a guess.
+#: Iterations of each timing's coarse-grid solve in ``pump-arcs`` and ``pump-timing`` [-]: it
+#: only makes a guess (a slow pump's timings at 213 s crawl on past 100).
 PUMP_ARC_ITERATIONS = 100
 
 #: The ``pump-timing`` start poses the pull-up proper over the rate-limit time plus this [s]
 #: (or over tf, if shorter). A bounded pump's optimum beyond it keeps its dive, pump arc and
 #: lowest speed, and spends the extra time in a slow climb before the final recovery: the
 #: cheapest solutions found at 40 cc/s reach their lowest speed at 50-62 s for tf = 120-300 s.
+#: The cheapest timing at tf = 90 s, stretched to 300 s, ended 1.7 % above the one at 120 s.
 PUMP_TIMING_CLIMB = 90.0
 
-#: Pump timings the ``pump-timing`` start solves on the coarse grid at that length [-], evenly
-#: from 0 to the length less the rate-limit time ...
+#: Pump timings the ``pump-timing`` start solves on the coarse grid over that length [-], evenly
+#: from 0 to the length less the rate-limit time. Seven made 3 of 16 cases cheaper by up to
+#: 0.2 %, one dearer by 0.3 %, and 40 cc/s at 120 s took 2.1 s.
 PUMP_TIMING_SAMPLES = 5
 
-#: Where tf is within that length, the spacing of the timings is halved this many times around
-#: the cheapest [-].
+#: Where tf is within that length (no stretch follows), the spacing of the timings is halved
+#: this many times around the cheapest [-]: 40 cc/s at 90 s 1.3328991 against 1.3371861 with
+#: none, at 120 s 1.2764860 against 1.2820056.
 PUMP_TIMING_REFINEMENTS = 2
 
-#: ... and how many of them, the cheapest, go on to the problem's grid [-] (the coarse grid's
-#: cheapest was not the fine grid's in 3 of 16 cases measured).
+#: The cheapest timings that go on to the problem's grid [-] (the coarse grid's cheapest was
+#: not the fine grid's in 3 of 16 cases measured; a third changed no cost in 6 long cases).
 PUMP_TIMING_KEPT = 2
 
 #: Where ``pump-timing`` stretches its reference to a longer tf: from this long after the
@@ -631,7 +634,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
           already feasible then, to :data:`FEASIBLE_DEFECT`, is finished first); when none has,
           they go on in the same order until one converges. Beyond :data:`LONG_TF`
           continuation comes first. On a point mass whose pump rate is bounded, the starts of
-          :data:`PUMP_BOUNDED_STARTS` run as in ``multistart``, keeping the cheapest converged;
+          :data:`PUMP_BOUNDED_STARTS` (the ``pump-timing`` search, then dive-then-climb) run as
+          in ``multistart``, keeping the cheapest converged;
           once one has converged, a start still running is given up as soon as, at its last
           :data:`REACH_CHUNK` iterations' fall, it could not reach that cost in the iterations
           it has left (``Attempt.stopped_early``, with the reason in its message).

@@ -56,7 +56,7 @@ STRATEGIES = {
 }
 STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name not in STRATEGIES})
 # a bounded pump's timings scanned, each solved to its end (PUMP_ARC_TIMINGS): slower than the
-# default, and cheaper in 10 of 16 cases measured (benchmarks/bench_branch_scan.py)
+# default, and cheaper in 3 of 16 cases measured, by up to 0.16 % (benchmarks/bench_branch_scan.py)
 STRATEGIES["pump-arcs"] = ("pump-arcs",)
 # a bounded pump's timings solved at the pull-up's own length, the cheapest stretched to tf
 STRATEGIES["pump-timing"] = ("pump-timing",)
@@ -121,8 +121,9 @@ PUMP_ARC_ITERATIONS = 100
 PUMP_TIMING_CLIMB = 90.0
 
 #: Pump timings the ``pump-timing`` start solves on the coarse grid over that length [-], evenly
-#: from 0 to the length less the rate-limit time. Seven made 3 of 16 cases cheaper by up to
-#: 0.2 %, one dearer by 0.3 %, and 40 cc/s at 120 s took 2.1 s.
+#: from 0 to the length less the rate-limit time. Seven, in 8 of the 16 cases measured, made 3
+#: cheaper by up to 0.17 % and one (10 cc/s at 300 s) dearer by 0.27 %, and 40 cc/s at 120 s
+#: took 2.1 s.
 PUMP_TIMING_SAMPLES = 5
 
 #: Where tf is within that length (no stretch follows), the spacing of the timings is halved
@@ -130,8 +131,9 @@ PUMP_TIMING_SAMPLES = 5
 #: none, at 120 s 1.2764860 against 1.2820056.
 PUMP_TIMING_REFINEMENTS = 2
 
-#: The cheapest timings that go on to the problem's grid [-] (the coarse grid's cheapest was
-#: not the fine grid's in 3 of 16 cases measured; a third changed no cost in 6 long cases).
+#: The cheapest timings that go on to the problem's grid [-]: with one, 7 of the 16 cases ended
+#: dearer, by up to 1.5 % (the coarse grid ranks them only roughly); a third changed no cost in
+#: the 6 longest.
 PUMP_TIMING_KEPT = 2
 
 #: Where ``pump-timing`` stretches its reference to a longer tf: from this long after the
@@ -854,7 +856,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     def pump_timing_start(budget, pause=None):
         """:data:`PUMP_TIMING_SAMPLES` pump timings solved on the coarse grid over the pull-up's
         own length (:data:`PUMP_TIMING_CLIMB`), the :data:`PUMP_TIMING_KEPT` cheapest stretched
-        in their climb to tf and solved to their end on the problem's grid; the cheaper."""
+        in their climb to tf and solved to their end on the problem's grid (``pause`` aside: the
+        two are compared converged); the cheaper."""
         arc = rate_limit_time(problem)
         tf_ref = min(problem.tf, arc + PUMP_TIMING_CLIMB)
         coarse, tr, cd = coarse_grid(tf_ref)
@@ -895,10 +898,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 sw = run(*full, cont.transfer_guess(ref, full[2], window), PUMP_ARC_ITERATIONS)
                 steps.append(_solve_step("stretched", sw, window=window))
                 ref = sw.result("pump-timing") if np.all(np.isfinite(sw.z)) else None
-            guess_fine = cont.transfer_guess(ref, disc) if ref is not None else None
-            if guess_fine is None:
+            if ref is None:
                 continue
-            sf = run(problem, transcription, disc, guess_fine, budget)
+            sf = run(problem, transcription, disc, cont.transfer_guess(ref, disc), budget)
             steps.append(_solve_step("problem's grid", sf))
             if best is None or (sf.status is Status.CONVERGED, -sf.cost.value(sf.z)) > \
                     (best.status is Status.CONVERGED, -best.cost.value(best.z)):

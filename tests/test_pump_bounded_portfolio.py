@@ -217,3 +217,23 @@ def test_freeing_a_pump_the_problem_holds_is_refused(capsys, tmp_path):
     assert main(["pullup", "--fixed-pump", "--strategy", "fixed-pump", "--json", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "--fixed-pump" in err and "\n" not in err and "Traceback" not in err and not out.exists()
+
+
+def test_the_pump_timing_search_at_and_below_the_rate_limit():
+    # below the 30.77 s a 40 cc/s pump needs there is no timing: the start says so, and the
+    # shaped start finds the request infeasible; just above it there is one timing, flat out
+    from glidermpc.glider.pullup import rate_limit_time
+
+    p = report_problem(tf=25.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p, fly_out=False)
+    timing = next(a for a in r.attempts if a.start == "pump-timing")
+    assert timing.status == "guess_failed" and "shorter than the 30.77 s" in timing.message
+    assert r.status == "infeasible"
+    tf = rate_limit_time(p) * (1 + 1e-5)
+    r = solve_pullup(report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0)))
+    assert r.status == "converged"
+    timing = next(a for a in r.attempts if a.start == "pump-timing")
+    assert [s["pump_start"] for s in timing.steps if s["problem"] == "pump timing"] == [0.0]
+    assert np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
+    err = r.flyout["target_error"]
+    assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6

@@ -859,6 +859,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         in their climb to tf and solved to their end on the problem's grid (``pause`` aside: the
         two are compared converged); the cheaper."""
         arc = rate_limit_time(problem)
+        if problem.tf < arc:
+            raise RuntimeError(f"tf = {problem.tf:g} s is shorter than the {arc:.4g} s the pump needs at its rate: "
+                               f"no pump timing to scan")
         tf_ref = min(problem.tf, arc + PUMP_TIMING_CLIMB)
         coarse, tr, cd = coarse_grid(tf_ref)
         ranked, steps = [], []
@@ -871,8 +874,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 # a guess only: one still crawling, but nearly feasible, ranks by its cost
                 ranked.append((sc.defect_norm > REACH_DEFECT, step["cost"], len(ranked), sc, float(start)))
 
-        spacing = (tf_ref - arc) / (PUMP_TIMING_SAMPLES - 1)
-        for start in np.linspace(0.0, tf_ref - arc, PUMP_TIMING_SAMPLES):
+        # within one coarse interval of the rate limit there is one timing: the pump flat out
+        samples = PUMP_TIMING_SAMPLES if tf_ref - arc >= tf_ref / coarse.N else 1
+        spacing = (tf_ref - arc) / (samples - 1) if samples > 1 else 0.0
+        for start in np.linspace(0.0, tf_ref - arc, samples):
             timing(start)
         stretched = problem.tf > tf_ref
         for level in range(PUMP_TIMING_REFINEMENTS if not stretched and spacing > 0.0 else 0):

@@ -69,8 +69,8 @@ STRATEGIES["pump-timing"] = ("pump-timing",)
 #: second, calls an infeasible request so within a few iterations (a 5 cc/s pump at tf = 30 s:
 #: 11 iterations, 0.1 s). Measured over 10-40 cc/s and tf up to 300 s, with the forward-flight
 #: floor (16 cases, one run alternating with the four starts this replaced, dive-then-climb,
-#: continuation, straight and the held pump freed): 10 cheaper by 0.13-0.96 %, 6 equal, 19.8 s
-#: in all against 20.2-22.2 s. A scan of nine timings each solved to its end
+#: continuation, straight and the held pump freed): 10 cheaper by 0.13-0.96 %, 6 equal, 18.9-19.2
+#: s in all against 20.0-20.2 s. A scan of nine timings each solved to its end
 #: (benchmarks/bench_branch_scan.py, ``pump-arcs``) is cheaper in 3 of the 16, by 0.02-0.16 %
 #: (before, in 10, by 0.13-0.86 %), dearer in 2 and equal in 11.
 PUMP_BOUNDED_STARTS = ("pump-timing", "dive-then-climb")

@@ -131,3 +131,29 @@ def test_stall_speed_refuses_what_no_glide_can_carry(W, margin, name):
     with pytest.raises(ValueError, match=name) as e:
         stall_speed(_model(), W, margin)
     assert "\n" not in str(e.value) and "finite finite" not in str(e.value)
+
+
+def test_the_path_between_the_nodes_is_checked_against_the_floor(capsys):
+    # 40 cc/s, tf = 120 s: the floor holds at the nodes, where the transcription puts it, and the
+    # speed dips a few mm/s below it between two of them; the check finds the dip that an
+    # independent integration (DOP853 over that interval, 2001 points) finds, to 1e-7 m/s
+    from scipy.integrate import solve_ivp
+
+    from glidermpc.cli import main
+
+    p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
+    r = solve_pullup(p)
+    floor = p.x_lo[0]
+    assert r.X[:, 0].min() >= floor * (1 - 1e-9)
+    dip = r.flyout["between_nodes"]["V"]
+    assert dip["bound"] == "lower" and dip["limit"] == floor
+    assert 1e-4 < dip["excess"] < 1e-2 and dip["extreme"] == pytest.approx(floor - dip["excess"], abs=1e-15)
+    k = int(np.searchsorted(r.t, dip["t"]) - 1)
+    sol = solve_ivp(lambda t, x: r.model.f(x[None, :], r.control_at(t)[None, :])[0], (r.t[k], r.t[k + 1]), r.X[k],
+                    method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
+    lowest = sol.sol(np.linspace(r.t[k], r.t[k + 1], 2001))[0].min()
+    assert dip["extreme"] == pytest.approx(lowest, abs=1e-7)
+    # the report's pull-up has no state bound: nothing to check
+    assert "between_nodes" not in solve_pullup(report_problem(tf=30.0)).flyout
+    assert main(["pullup", "--tf", "120", "--pump-max-ccps", "40"]) == 0
+    assert "holds at the nodes; between them V falls to 0.5977 m/s" in capsys.readouterr().out

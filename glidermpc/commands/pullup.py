@@ -295,6 +295,10 @@ def _summary_point_mass(sched, bounded):
     print(f"peak |alpha| {math.degrees(abs(u[:, 0]).max()):.3f} deg   peak |pump| "
           f"{peak_pump:.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded)
+    floor = sched.flyout.get("between_nodes", {}).get("V")
+    if floor and floor["bound"] == "lower" and floor["excess"] > 1e-6:
+        print(f"speed floor {floor['limit']:.3f} m/s holds at the nodes; between them V falls to "
+              f"{floor['extreme']:.4f} m/s at t = {floor['t']:.1f} s ({floor['excess'] * 1e3:.1f} mm/s below)")
     if err:
         print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")

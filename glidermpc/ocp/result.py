@@ -23,6 +23,11 @@ __all__ = ["Result", "Edges", "fly_out"]
 #: Absolute tolerance of the fly-out's integrator, in each state's SI unit.
 FLYOUT_ATOL = 1e-12
 
+#: Points per interval at which a result's path between the nodes is checked against the state
+#: bounds [-] (the transcription holds them at the nodes only). At 40 cc/s, tf = 120 s, 20 and 200
+#: found the same lowest speed to 1e-7 m/s.
+BETWEEN_NODES_POINTS = 20
+
 
 def _interval_controls(result):
     """The result's control history as u(t), with ``by_interval(k)``: the hold of interval k
@@ -312,7 +317,45 @@ class Result:
             "target_error": {n: float(X[-1, i] - self.problem.xf[i]) for i, n in enumerate(names)},
             "max_node_error": {n: float(np.abs(X[:, i] - self.X[:, i]).max()) for i, n in enumerate(names)},
         }
+        between = self.between_nodes()
+        if between:
+            self.flyout["between_nodes"] = between
         return self.flyout
+
+    def between_nodes(self, points: int = BETWEEN_NODES_POINTS) -> dict:
+        """How the path between the nodes meets the state bounds, which the transcription holds
+        at the nodes only: for each state with a finite bound, its lowest (or highest) value
+        along the schedule's own integration (:meth:`state_at`), when, and by how much it passes
+        the bound (``excess`` > 0; SI units).
+
+        Parameters
+        ----------
+        points : int
+            Points per interval.
+        """
+        prob = self.problem
+        lo, hi = np.asarray(prob.x_lo, float), np.asarray(prob.x_hi, float)
+        bounded = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+        if bounded.size == 0:
+            return {}
+        frac = np.arange(1, points) / points
+        tq = (self.t[:-1, None] + np.diff(self.t)[:, None] * frac[None, :]).ravel()
+        with np.errstate(all="ignore"):
+            Xq = self.state_at(tq)
+        out = {}
+        for i in bounded:
+            name = self.model.state_names[i]
+            if np.isfinite(lo[i]):
+                k = int(np.argmin(Xq[:, i]))
+                out[name] = {"bound": "lower", "limit": float(lo[i]), "extreme": float(Xq[k, i]), "t": float(tq[k]),
+                             "excess": float(lo[i] - Xq[k, i])}
+            if np.isfinite(hi[i]):
+                k = int(np.argmax(Xq[:, i]))
+                entry = {"bound": "upper", "limit": float(hi[i]), "extreme": float(Xq[k, i]), "t": float(tq[k]),
+                         "excess": float(Xq[k, i] - hi[i])}
+                if name not in out or entry["excess"] > out[name]["excess"]:
+                    out[name] = entry
+        return out
 
     def _seed(self, flyer):
         """The fly-out's first guess at the nodes: the transcription's states, and the appended

@@ -41,3 +41,23 @@ def test_grids():
     assert np.diff(g)[-1] < np.diff(g)[0] / 5
     r = refine_grid(np.linspace(0, 1, 5), np.array([0.0, 0.0, 0.0, 1.0]))
     assert len(r) == 6 and 0.875 in r
+
+
+def test_an_accuracy_the_grid_cannot_reach_is_reported_not_met(monkeypatch, capsys):
+    # 40 cc/s, tf = 120 s: the speed touches its floor between two nodes, and the touch moves as
+    # the grid is refined, so the states do not settle; the refinement stops at the cap on the
+    # grid's size, and the result, its message and the CLI say the accuracy was not met
+    import glidermpc.glider.pullup as pullup
+    from glidermpc.cli import main
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+
+    monkeypatch.setattr(pullup, "MAX_REFINED_INTERVALS", 300)
+    r = solve_pullup(report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False, accuracy=1e-5)
+    assert r.status == "converged" and not r.counters["accuracy_met"]
+    assert r.problem.N <= 300 < 2 * r.problem.N
+    assert "more than 300" in r.counters["accuracy_note"] and "not met" in r.message
+    last = r.counters["refinement"][-1]
+    assert last["cost_change_rel"] > 1e-5 or last["state_change_scaled"] > 1e-5
+    assert main(["pullup", "--accuracy", "1e-6"]) == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if s.startswith("accuracy"))
+    assert "1e-06 met on N = " in line and "against the grid before" in line

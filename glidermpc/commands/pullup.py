@@ -127,6 +127,8 @@ def run(args) -> int:
     print(f"status      {status}: {message}")
     _print_cost(sched, rigid)
     print(f"iterations  {sched.iterations}   time {sched.solve_time_s * 1e3:.0f} ms   guess {sched.strategy}")
+    if "accuracy" in sched.counters:
+        _print_accuracy(sched)
     _print_attempts(sched)
     ok = status == "converged"
     if rigid:
@@ -218,6 +220,17 @@ def _print_attempts(sched):
     if len(found) > 1:
         print("branches    " + "; ".join(f"{k + 1}: J = {b['cost']:.6g} ({', '.join(b['starts'])})"
                                        for k, b in enumerate(found)))
+
+
+def _print_accuracy(sched):
+    """Whether the refined grid met ``--accuracy``, on how many intervals, and what it measured."""
+    c = sched.counters
+    last = c["refinement"][-1]
+    if c["accuracy_met"]:
+        print(f"accuracy    {c['accuracy']:g} met on N = {sched.problem.N}: cost change {last['cost_change_rel']:.1e}, "
+              f"states {last['state_change_scaled']:.1e} (scaled) against the grid before")
+    else:
+        print(f"accuracy    {c['accuracy_note']}")
 
 
 def _print_cost(sched, rigid):

@@ -1083,6 +1083,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
 #: Most refinement passes of ``accuracy=`` (each bisects the intervals with most of the error).
 MAX_REFINEMENTS = 12
 
+#: Most intervals a refined grid may have [-]. Beyond it a pass takes tens of seconds, and where
+#: a bound on a state touches between two nodes (the speed floor under a bounded pump) the touch
+#: moves as the grid is refined, so the states do not settle: at 40 cc/s, tf = 120 s, N = 1412
+#: took 0.7 s, 2748 15 s and 5485 21 s, with the states still changing by 3-24 % (scaled).
+MAX_REFINED_INTERVALS = 2000
+
 
 def _refine(sched, problem, transcription, run, tol, progress):
     """h-refinement until two successive grids agree in cost and states to ``tol``.
@@ -1094,6 +1100,7 @@ def _refine(sched, problem, transcription, run, tol, progress):
     from glidermpc.glider.refinement import flyout_agreement, interval_errors, refine_grid
 
     history = [{"N": problem.N, "cost": float(sched.cost), "status": str(sched.status)}]
+    stopped = f"after {MAX_REFINEMENTS} refinements"
     cur = sched
     prev = None
     flagged = np.empty(0)
@@ -1104,12 +1111,16 @@ def _refine(sched, problem, transcription, run, tol, progress):
             k = np.clip(np.searchsorted(cur.t, flagged) - 1, 0, cur.t.size - 2)
             k = np.unique(np.concatenate([k, np.minimum(k + 1, cur.t.size - 2)]))
             grid = np.unique(np.concatenate([grid, 0.5 * (cur.t[k] + cur.t[k + 1])]))
+        if grid.size - 1 > MAX_REFINED_INTERVALS:
+            stopped = f"the next grid would have {grid.size - 1} intervals, more than {MAX_REFINED_INTERVALS}"
+            break
         fine_problem = problem.replace(N=grid.size - 1, grid=grid)
         fd = transcription.discretize(fine_problem)
         s = run(fine_problem, transcription, fd, transfer_guess(cur, fd))
         fine = s.result(cur.strategy, cur.attempts)
         if not fine.success:
             history.append({"N": fine_problem.N, "cost": float(fine.cost), "status": str(fine.status)})
+            stopped = f"the solve on N = {fine_problem.N} ended {fine.status}"
             break
         d_cost = abs(fine.cost - cur.cost) / max(abs(fine.cost), 1e-300)
         d_state = flyout_agreement(cur, fine)
@@ -1135,6 +1146,12 @@ def _refine(sched, problem, transcription, run, tol, progress):
     converged = len(history) > 1 and history[-1].get("cost_change_rel", np.inf) <= tol \
         and history[-1].get("state_change_scaled", np.inf) <= tol
     cur.counters["accuracy_met"] = bool(converged)
+    if not converged:
+        last = history[-1]
+        change = (f"; against the grid before, the cost changed {last['cost_change_rel']:.1e} and the states "
+                  f"{last['state_change_scaled']:.1e} (scaled)") if "cost_change_rel" in last else ""
+        cur.counters["accuracy_note"] = f"{tol:g} not met on N = {cur.problem.N} ({stopped}){change}"
+        cur.message += "; accuracy " + cur.counters["accuracy_note"]
     return cur
 
 

@@ -197,3 +197,16 @@ def test_slow_pump_default_is_no_worse_than_multistart():
     best = solve_pullup(p, strategy="multistart", fly_out=False)
     assert r.status == "converged" and best.status == "converged"
     assert r.cost <= best.cost * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("window, error", [((90.0, 50.0), ValueError), ((-1.0, 50.0), ValueError),
+                                           ((50.0, 121.0), ValueError), ((float("nan"), 50.0), ValueError),
+                                           ("50-90", TypeError), ((50.0,), TypeError)])
+def test_a_bad_window_is_refused_naming_it(window, error):
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    r = solve_pullup(report_problem(tf=120.0), fly_out=False)
+    disc = MultipleShooting().discretize(report_problem(tf=200.0))
+    with pytest.raises(error, match="window"):
+        transfer_guess(r, disc, window=window)

@@ -145,6 +145,14 @@ def transfer_guess(result, disc, window=None):
     prob = disc.problem
     tf1 = float(prob.tf)
     t_old = np.asarray(result.t, float)
+    if window is not None:
+        try:
+            t1, t2 = (float(v) for v in window)
+        except (TypeError, ValueError):
+            raise TypeError(f"window must be a pair (t1, t2) of times [s], got {window!r}") from None
+        if not 0.0 <= t1 < t2 <= t_old[-1]:
+            raise ValueError(f"window must satisfy 0 <= t1 < t2 <= {t_old[-1]:g} s (the result's tf), got {window!r}")
+        window = (t1, t2)
     t_map, factor = _time_map(result, tf1, window)
     s_nodes = np.interp(disc.t, t_map, t_old)            # old time of each new node
     X = _interp_columns(s_nodes, t_old, np.asarray(result.X, float))

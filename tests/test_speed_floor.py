@@ -153,6 +153,9 @@ def test_the_path_between_the_nodes_is_checked_against_the_floor(capsys):
                     method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
     lowest = sol.sol(np.linspace(r.t[k], r.t[k + 1], 2001))[0].min()
     assert dip["extreme"] == pytest.approx(lowest, abs=1e-7)
+    for bad in (1, 2.5, True, "20"):
+        with pytest.raises(ValueError, match="points"):
+            r.between_nodes(bad)
     # the report's pull-up has no state bound: nothing to check
     assert "between_nodes" not in solve_pullup(report_problem(tf=30.0)).flyout
     assert main(["pullup", "--tf", "120", "--pump-max-ccps", "40"]) == 0

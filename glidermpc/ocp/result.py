@@ -333,6 +333,8 @@ class Result:
         points : int
             Points per interval.
         """
+        if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 2:
+            raise ValueError(f"points must be an integer of at least 2 (points per interval), got {points!r}")
         prob = self.problem
         lo, hi = np.asarray(prob.x_lo, float), np.asarray(prob.x_hi, float)
         bounded = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))

@@ -7,9 +7,10 @@ The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults aft
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
 is 30.77 s, with 20 cc/s 61.54 s: continuation then anchors just above that bound). Prints
 the status, cost, wall time, the strategy and each start's iterations (a continuation's: every
-step's, anchor first), and the fly-out's largest terminal error. ``--multistart`` also solves
-each case with ``strategy="multistart"`` (8 starts) and prints the default's cost over its.
-``--every-start`` runs each of multistart's 8 starts alone, to its own end, and prints the
+step's, anchor first; the pump-timing search's: its timings', then its stretched and fine
+solves'), and the fly-out's largest terminal error. ``--multistart`` also solves each case with
+``strategy="multistart"`` (8 starts, 9 under a pump bound) and prints the default's cost over
+its. ``--every-start`` runs each of multistart's starts alone, to its own end, and prints the
 default's cost over the cheapest that converged: the evidence that the default's trial budgets
 and its rule for giving up a running start lose no branch those starts can reach.
 """
@@ -21,6 +22,7 @@ import time
 from glidermpc import report_problem, solve_pullup
 from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
 from glidermpc.glider.pullup import STRATEGIES
+from glidermpc.glider.start_rule import SCANNING_STRATEGIES
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
 
@@ -75,6 +77,8 @@ def main():
         if args.every_start:
             alone = {}
             for name in STRATEGIES["multistart"]:
+                if name in SCANNING_STRATEGIES and not args.pump_max_ccps:
+                    continue                  # a pump-timing search needs a bounded pump
                 t0 = time.perf_counter()
                 a = solve_pullup(problem_at(tf), strategy=name, fly_out=False)
                 alone[name] = (a.status, a.cost, time.perf_counter() - t0)

@@ -370,3 +370,15 @@ def test_a_pump_bounded_point_mass_pullup_runs_the_compiled_engine():
     assert one_shot(["pullup"]) and one_shot(["pullup", "--pump-max-ccps", "40", "--strategy", "straight"])
     assert not one_shot(["pullup", "--pump-max-ccps", "40"])
     assert one_shot(["pullup", "--pump-max-ccps", "40", "--model", "rigid-body"])
+
+
+def test_the_multistart_help_states_the_trial_budget_and_margin_the_library_uses(capsys):
+    # the CLI's help is written before numpy loads, so its figures are plain text: they must be
+    # the library's own
+    from glidermpc.cli import main
+    from glidermpc.glider.pullup import HELD_START_MARGIN, MULTISTART_TRIAL_ITERATIONS
+
+    assert main(["pullup", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"each start gets {MULTISTART_TRIAL_ITERATIONS} iterations" in text
+    assert f"within {HELD_START_MARGIN:.0%}".replace("%", " %") in text

@@ -26,8 +26,8 @@ def register(sub):
                          "(glidermpc.glider.pullup.STRATEGIES, RIGID_STRATEGIES); checked before the solve")
     pu.add_argument("--multistart", action="store_true",
                     help="try every initial guess and keep the cheapest converged (= --strategy multistart): "
-                         "each start gets 40 iterations, and goes on only while its cost is below the best "
-                         "converged one's; prints every start's status, cost and iterations and the distinct "
+                         "each start gets 40 iterations, and goes on only while its cost is within 3 %% of the "
+                         "best converged one's; prints every start's status, cost and iterations and the distinct "
                          "branches found (--json: 'attempts' and counters.branches)")
     acc = number("--accuracy", 1e-8, 0.1, hi_open=True, why="a relative tolerance")
     pu.add_argument("--accuracy", type=acc, default=None, metavar="TOL",

@@ -186,9 +186,10 @@ def test_the_pump_timing_scan_needs_a_bounded_free_pump(capsys):
         for problem in (report_problem(), report_problem(pump_max=U_from_pump_rate_ccps(40.0), fixed_pump=True)):
             with pytest.raises(ValueError, match=strategy):
                 solve_pullup(problem, strategy=strategy)
-        assert main(["pullup", "--strategy", strategy]) == 2
-        err = capsys.readouterr().err.strip()
-        assert strategy in err and "--pump-max-ccps" in err and "\n" not in err and "Traceback" not in err
+        for command in ("pullup", "verify"):        # verify refused it only after every method failed
+            assert main([command, "--strategy", strategy]) == 2
+            err = capsys.readouterr().err.strip()
+            assert strategy in err and "--pump-max-ccps" in err and "\n" not in err and "Traceback" not in err
 
 
 @pytest.mark.slow
@@ -217,6 +218,9 @@ def test_freeing_a_pump_the_problem_holds_is_refused(capsys, tmp_path):
     assert main(["pullup", "--fixed-pump", "--strategy", "fixed-pump", "--json", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "--fixed-pump" in err and "\n" not in err and "Traceback" not in err and not out.exists()
+    assert main(["verify", "--fixed-pump", "--strategy", "fixed-pump"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--fixed-pump" in err and "\n" not in err and "Traceback" not in err
 
 
 def test_the_pump_timing_search_at_and_below_the_rate_limit():

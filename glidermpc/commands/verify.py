@@ -46,7 +46,7 @@ def run(args) -> int:
     args : argparse.Namespace
         Parsed flags.
     """
-    from glidermpc.glider.pullup import STRATEGIES
+    from glidermpc.glider.pullup import STRATEGIES, check_strategy
     from glidermpc.files import atomic_write_text
     from glidermpc.ocp.scp import SCPSettings
     from glidermpc.verify.compare import compare_methods, default_lgl, format_table, to_jsonable
@@ -56,6 +56,7 @@ def run(args) -> int:
     if args.no_trajectories and not args.json:
         raise ValueError("--no-trajectories applies only with --json")
     problem = point_mass_problem(args)
+    check_strategy(problem, args.strategy)
     lgl = default_lgl(problem.N)
     if args.lgl_nodes is not None or args.lgl_segments is not None:
         from glidermpc.ocp.collocation import LGLCollocation

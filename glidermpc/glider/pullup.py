@@ -25,7 +25,7 @@ from glidermpc.ocp.result import Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
-__all__ = ["report_problem", "solve_pullup", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
+__all__ = ["report_problem", "solve_pullup", "check_strategy", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
            "STRATEGIES", "RIGID_STRATEGIES", "PUMP_BOUNDED_STARTS", "REPORT_BC", "RIGID_SCP_DEFAULTS",
            "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings", "HELD_START_MARGIN", "HELD_PUMP_ITERATIONS",
            "guess_for_shape", "LONG_TF", "ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
@@ -616,6 +616,30 @@ def _start_names(problem, strategy, table):
     return names
 
 
+def check_strategy(problem: OptimalControlProblem, strategy: str) -> None:
+    """Refuse, in one line naming it, a strategy this problem cannot use: one not in its model's
+    table, ``fixed-pump`` where the pump is held throughout, or a scan of the pump's timings
+    (:data:`~glidermpc.glider.start_rule.SCANNING_STRATEGIES`) without a bounded, free pump.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The pull-up.
+    strategy : str
+        The strategy's name.
+    """
+    table = RIGID_STRATEGIES if isinstance(problem.model, RigidBodyModel) else STRATEGIES
+    if strategy not in table:
+        raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
+                         f"got {strategy!r}")
+    if strategy == "fixed-pump" and 1 in problem.fixed_controls:
+        raise ValueError("strategy 'fixed-pump' frees a pump held at its constant rate, but this problem's pump "
+                         "is held throughout (fixed_pump, --fixed-pump): leave one of them out")
+    if strategy in SCANNING_STRATEGIES and not _keeps_the_cheapest(problem, "auto"):
+        raise ValueError(f"strategy {strategy!r} scans a bounded pump's timings: give the problem a pump rate "
+                         "bound (pump_max, --pump-max-ccps) and a free pump")
+
+
 def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=None, solver: str = "ipm",
                  transcription=None, settings: SCPSettings | None = None, fly_out: bool = True,
                  progress=None, accuracy: float | None = None) -> Result:
@@ -706,16 +730,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                              f"control columns, got shapes {X.shape} and {U.shape}")
     rigid = isinstance(problem.model, RigidBodyModel)
     table = RIGID_STRATEGIES if rigid else STRATEGIES
-    if guess is None and strategy not in table:
-        raise ValueError(f"strategy must be one of {sorted(table)} for the {type(problem.model).__name__}, "
-                         f"got {strategy!r}")
+    if guess is None:
+        check_strategy(problem, strategy)
     pump_bounded = _keeps_the_cheapest(problem, "auto")
-    if guess is None and strategy == "fixed-pump" and 1 in problem.fixed_controls:
-        raise ValueError("strategy 'fixed-pump' frees a pump held at its constant rate, but this problem's pump "
-                         "is held throughout (fixed_pump, --fixed-pump): leave one of them out")
-    if guess is None and strategy in SCANNING_STRATEGIES and not pump_bounded:
-        raise ValueError(f"strategy {strategy!r} scans a bounded pump's timings: give the problem a pump rate "
-                         "bound (pump_max, --pump-max-ccps) and a free pump")
     if settings is None:
         settings = default_settings(problem)
     transcription = transcription if transcription is not None else MultipleShooting()

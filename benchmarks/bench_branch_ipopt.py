@@ -7,8 +7,8 @@ NLP (the same RK4 substeps, first-order hold, bounds and quadrature of the cost;
 ``bench_pullup.casadi_peer``), twice:
 
 * warm: IPOPT's bound push and first barrier parameter at 1e-12 and 1e-8, so that it starts
-  where the schedule is. A local minimum stays put (its cost to IPOPT's bound relaxation, about
-  1e-6 relative);
+  where the schedule is. A local minimum stays put (its cost to IPOPT's bound relaxation: 5e-7
+  to 1.5e-5 relative over 16 cases, more for a slower pump);
 * cold: IPOPT's own start from the same point; its bound push of 1e-2 moves it off the pump's
   and the speed's bounds, and it lands on a neighbouring local minimum.
 

@@ -21,8 +21,7 @@ import time
 
 from glidermpc import report_problem, solve_pullup
 from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
-from glidermpc.glider.pullup import STRATEGIES
-from glidermpc.glider.start_rule import SCANNING_STRATEGIES
+from glidermpc.glider.pullup import STRATEGIES, check_strategy
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
 
@@ -77,7 +76,9 @@ def main():
         if args.every_start:
             alone = {}
             for name in STRATEGIES["multistart"]:
-                if name in SCANNING_STRATEGIES and not args.pump_max_ccps:
+                try:
+                    check_strategy(problem_at(tf), name)
+                except ValueError:
                     continue                  # a pump-timing search needs a bounded pump
                 t0 = time.perf_counter()
                 a = solve_pullup(problem_at(tf), strategy=name, fly_out=False)

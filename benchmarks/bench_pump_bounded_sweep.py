@@ -7,8 +7,9 @@ Each case draws a pump bound of 8-60 cc/s and a tf from 0.95 times the rate-limi
 deg, the end's its mirror), and a third draw the intervals (20-160). Each is solved by
 ``solve_pullup`` with its defaults after one warm-up solve. The line per case gives the status,
 the cost, the wall time, the start kept and the fly-out's largest scaled terminal error. A tf
-below the rate-limit time must come back infeasible; every other case should converge. The
-last line counts the statuses and the cases over 2 s.
+below the rate-limit time must come back infeasible and every other case should converge; a
+case that does neither is marked ``UNEXPECTED``. The last line counts the statuses, the
+unexpected cases and the cases over 2 s.
 """
 import argparse
 import collections
@@ -51,7 +52,7 @@ def main():
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     solve_pullup(report_problem(tf=60.0, pump_max=float(U_from_pump_rate_ccps(40.0))), fly_out=False)
-    statuses, slow = collections.Counter(), 0
+    statuses, slow, unexpected = collections.Counter(), 0, 0
     for i in range(args.cases):
         tf, arc, ccps, kw = draw(rng)
         t0 = time.perf_counter()
@@ -61,10 +62,13 @@ def main():
         worst = max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) if err else float("nan")
         statuses[r.status.value] += 1
         slow += seconds > TARGET_S
+        expected = "infeasible" if tf < arc else "converged"
+        unexpected += r.status.value != expected
         print(f"{i:3d}  {ccps:5.1f} cc/s  tf {tf:6.1f} s (rate limit {arc:5.1f} s)  N {r.problem.N:3d}  "
               f"{r.status.value:14s} J {r.cost:.6f}  {seconds:5.2f} s  kept {r.strategy:15s}  "
-              f"fly-out {worst:.1e}", flush=True)
-    print(f"{dict(statuses)}; {slow} of {args.cases} over {TARGET_S:g} s; load {os.getloadavg()[0]:.2f}")
+              f"fly-out {worst:.1e}{'' if r.status.value == expected else '  UNEXPECTED'}", flush=True)
+    print(f"{dict(statuses)}; {unexpected} unexpected; {slow} of {args.cases} over {TARGET_S:g} s; "
+          f"load {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -115,12 +115,11 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
     assert r.cost == pytest.approx(min(converged), rel=1e-6)
 
 
-@pytest.mark.parametrize("tf, cost, portfolio", [(61.0, 1.4155542, 1.4155542), (90.0, 1.3328991, 1.3457652),
-                                                 (150.0, 1.2638102, 1.2713482), (300.0, 1.2466734, 1.2520827)])
-def test_bounded_pump_long_tf_costs(tf, cost, portfolio):
-    # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf, and it is
-    # no dearer than the four-start portfolio (dive-then-climb, continuation, straight, the held
-    # pump) that the pump-timing start replaced (its measured costs, the third column)
+@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3328991), (150.0, 1.2638102), (300.0, 1.2466734)])
+def test_bounded_pump_long_tf_costs(tf, cost):
+    # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf (the four
+    # starts this replaced ran alone to their ends are checked no cheaper in
+    # test_pump_bounded_portfolio's slow test)
     from glidermpc.glider.pullup import PUMP_BOUNDED_STARTS, PUMP_TIMING_CLIMB, rate_limit_time
     from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -128,7 +127,6 @@ def test_bounded_pump_long_tf_costs(tf, cost, portfolio):
     r = solve_pullup(p, fly_out=False)
     assert r.status == "converged" and r.strategy == "pump-timing"
     assert r.cost == pytest.approx(cost, rel=1e-6)
-    assert r.cost <= portfolio * (1 + 1e-7)
     assert [a.start for a in r.attempts] == list(PUMP_BOUNDED_STARTS)
     # the timings are solved over the pull-up's own length; a longer tf stretches their climb
     timing = next(a for a in r.attempts if a.start == "pump-timing")
@@ -167,6 +165,40 @@ def test_a_window_stretches_only_its_part_of_the_manoeuvre():
     assert np.allclose(U[inside, 1][within], np.interp(old_time, r.t, r.U[:, 1])[within] * 40.0 / 120.0,
                        rtol=0, atol=1e-15)
     assert X[0] == pytest.approx(disc.problem.x0) and X[-1] == pytest.approx(disc.problem.xf)
+
+
+def test_transfer_keeps_the_arc_where_the_pump_sits_on_its_bound():
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.glider.units import U_from_pump_rate_ccps
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    bound = U_from_pump_rate_ccps(40.0)
+    r = solve_pullup(report_problem(tf=60.0, pump_max=bound), fly_out=False)
+    U = r.U[:, 1]
+    on = np.abs(np.abs(U) - bound) <= 1e-6 * bound
+    arc = r.t[on].max() - r.t[on].min()
+    assert 20.0 < arc < 40.0            # some 30 s: the net-weight change at the pump's rate
+    disc = MultipleShooting().discretize(report_problem(tf=240.0, N=400, pump_max=bound))
+    X, Ug = transfer_guess(r, disc)
+    on_new = np.abs(np.abs(Ug[:, 1]) - bound) <= 1e-6 * bound
+    # the same arc at the same rate, on the new grid's spacing (0.6 s); not stretched fourfold
+    assert disc.t[on_new].max() - disc.t[on_new].min() == pytest.approx(arc, abs=2 * 0.6)
+    assert np.all(np.abs(Ug[:, 1]) <= bound * (1 + 1e-12))
+    # the states at the new grid follow the same path: the end of the arc at the same Wt
+    assert X[0] == pytest.approx(r.X[0]) and X[-1] == pytest.approx(r.X[-1])
+    assert X[:, 2].max() == pytest.approx(r.X[:, 2].max(), rel=1e-2)
+
+
+def test_transfer_without_a_bound_on_it_stretches_evenly():
+    from glidermpc.glider.continuation import transfer_guess
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    r = solve_pullup(report_problem(tf=60.0), fly_out=False)
+    disc = MultipleShooting().discretize(report_problem(tf=120.0, N=100))
+    X, U = transfer_guess(r, disc)
+    assert np.allclose(X[1:-1], r.X[1:-1], rtol=0, atol=1e-12)       # the same fractions of tf
+    assert np.allclose(U[:, 1], r.U[:, 1] / 2, rtol=0, atol=1e-15)   # the pump's rate halves
+    assert np.allclose(U[:, 0], r.U[:, 0], rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("ccps, tf, cost", [(20.0, 100.0, 1.8532589), (20.0, 62.2, 3.7238552), (10.0, 150.0, 3.4276289)])

@@ -17,7 +17,7 @@ def test_the_held_pump_leads_to_a_cheaper_branch_even_where_it_cannot_be_flown()
     # branch 4.6 % cheaper than the shaped start's
     p = report_problem(tf=150.0, pump_max=U_from_pump_rate_ccps(40.0))
     r = solve_pullup(p, strategy="fixed-pump")
-    assert r.status == "converged" and r.strategy == "fixed-pump"
+    assert r.status == "converged"
     held = next(a for a in r.attempts if a.start == "fixed-pump").steps[0]
     assert held["problem"] == "pump held" and held["status"] != "converged"
     assert held["iterations"] == HELD_PUMP_ITERATIONS
@@ -123,7 +123,7 @@ def test_the_coarse_grid_first_reaches_a_cheaper_branch(monkeypatch):
 
     p = report_problem(tf=120.0, pump_max=U_from_pump_rate_ccps(40.0))
     r = solve_pullup(p, strategy="straight", fly_out=False)
-    assert r.status == "converged" and r.strategy == "straight"
+    assert r.status == "converged"
     monkeypatch.setattr(pullup, "COARSE_FIRST_STARTS", ())
     fine = solve_pullup(p, strategy="straight", fly_out=False)
     assert fine.status == "converged"

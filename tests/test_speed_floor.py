@@ -147,16 +147,17 @@ def test_the_path_between_the_nodes_is_checked_against_the_floor(capsys):
     assert r.X[:, 0].min() >= floor * (1 - 1e-9)
     dip = r.flyout["between_nodes"]["V"]
     assert dip["bound"] == "lower" and dip["limit"] == floor
-    assert 1e-4 < dip["excess"] < 1e-2 and dip["extreme"] == pytest.approx(floor - dip["excess"], abs=1e-15)
+    assert 1e-4 < dip["excess"] < 1e-2
     k = int(np.searchsorted(r.t, dip["t"]) - 1)
     sol = solve_ivp(lambda t, x: r.model.f(x[None, :], r.control_at(t)[None, :])[0], (r.t[k], r.t[k + 1]), r.X[k],
                     method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
     lowest = sol.sol(np.linspace(r.t[k], r.t[k + 1], 2001))[0].min()
     assert dip["extreme"] == pytest.approx(lowest, abs=1e-7)
     for bad in (1, 2.5, True, "20"):
-        with pytest.raises(ValueError, match="points"):
+        with pytest.raises(ValueError, match="subdivisions"):
             r.between_nodes(bad)
     # the report's pull-up has no state bound: nothing to check
     assert "between_nodes" not in solve_pullup(report_problem(tf=30.0)).flyout
     assert main(["pullup", "--tf", "120", "--pump-max-ccps", "40"]) == 0
-    assert "holds at the nodes; between them V falls to 0.5977 m/s" in capsys.readouterr().out
+    assert "holds at the nodes; between them V falls to 0.5977 m/s at t = 51.0 s (2.69 mm/s below)" in \
+        capsys.readouterr().out

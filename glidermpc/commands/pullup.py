@@ -298,6 +298,11 @@ def _flyout_label(sched) -> str:
     return f"fly-out ({method}, rtol {sched.flyout.get('rtol', 1e-10):g})"
 
 
+#: A speed below the floor by more than this is reported [m/s] (0.01 mm/s; an --accuracy grid's
+#: dips are about 1e-5 m/s).
+BETWEEN_NODES_REPORTED = 1e-5
+
+
 def _summary_point_mass(sched, bounded):
     from glidermpc.glider.units import pump_rate_ccps_from_U
 
@@ -309,9 +314,11 @@ def _summary_point_mass(sched, bounded):
           f"{peak_pump:.1f} cc/s   V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded)
     floor = sched.flyout.get("between_nodes", {}).get("V")
-    if floor and floor["bound"] == "lower" and floor["excess"] > 1e-6:
-        print(f"speed floor {floor['limit']:.3f} m/s holds at the nodes; between them V falls to "
-              f"{floor['extreme']:.4f} m/s at t = {floor['t']:.1f} s ({floor['excess'] * 1e3:.1f} mm/s below)")
+    if floor and floor["bound"] == "lower" and floor["excess"] > BETWEEN_NODES_REPORTED:
+        held = X[1:-1, 0].min() >= floor["limit"] - BETWEEN_NODES_REPORTED if len(X) > 2 else True
+        print(f"speed floor {floor['limit']:.3f} m/s {'holds at the nodes; between them' if held else 'is passed:'} "
+              f"V falls to {floor['extreme']:.4f} m/s at t = {floor['t']:.1f} s "
+              f"({floor['excess'] * 1e3:.2f} mm/s below)")
     if err:
         print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"gamma {math.degrees(err['gamma']):+.2e} deg, Wt {err['Wt']:+.2e} m/s^2")

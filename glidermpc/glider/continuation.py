@@ -95,7 +95,10 @@ def _time_map(result, tf1, window=None):
     """Old times as a function of the new: the intervals where a rate control sits on its
     bound keep their duration and the others share the change of tf; uniform stretching when
     there are none (or they alone would outlast ``tf1``). With ``window`` = (t1, t2) [s of the
-    old time], only the free intervals within it share the change (the rest keep their times).
+    old time], only the free intervals wholly within it share the change (the rest keep their
+    times); a window with none, or one that cannot take up the change, is refused. The rates'
+    factor goes from 1 to the stretch's over the first and last intervals of the window, so
+    the guess starts with a small defect there, which the solve removes.
 
     Returns ``(new node times, node factor)``: the old grid's nodes on the new time axis, and
     at each old node the ratio d(old time)/d(new time) by which rates scale there.
@@ -107,10 +110,15 @@ def _time_map(result, tf1, window=None):
     stretched = ~held
     if window is not None:
         stretched &= (t[:-1] >= window[0]) & (t[1:] <= window[1])
+        if not stretched.any():
+            raise ValueError(f"window ({window[0]:g}, {window[1]:g}) s holds no whole interval off the rate "
+                             f"bounds to stretch")
     t_fixed = float(dt[~stretched].sum())
-    free = tf0 - t_fixed
+    free = float(dt[stretched].sum())
     stretch = (tf1 - t_fixed) / free if free > 0.0 else -1.0
     if (window is None and t_fixed == 0.0) or tf1 == tf0 or not stretch > 0.0:
+        if window is not None:
+            raise ValueError(f"window ({window[0]:g}, {window[1]:g}) s cannot take up the change of tf to {tf1:g} s")
         return t * (tf1 / tf0), np.full(t.size, tf0 / tf1)
     new_dt = np.where(stretched, stretch, 1.0) * dt
     t_new = np.concatenate([[0.0], np.cumsum(new_dt)]) * (tf1 / new_dt.sum())

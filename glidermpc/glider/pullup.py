@@ -90,6 +90,10 @@ COARSE_FIRST_STARTS = ("straight",)
 #: 0.45 s, where 50 intervals gave 1.2915152 and the fine grid alone 1.2888728 in 1.63 s).
 COARSE_GRID_FACTOR = 4
 
+#: Fewest intervals of such a coarse grid [-]; a problem's grid too fine for it to be coarsened
+#: that far is used as it is (at N = 3 or 7 a quarter of it had 0 or 1 intervals).
+COARSE_GRID_MIN = 10
+
 #: RK4 substep [s] the starts of the pump-bounded default integrate with, where every interval
 #: is at least :data:`WORK_MIN_INTERVAL` long; the kept start is then polished on the problem's
 #: own transcription (0.1 s). At tf = 300 s an interval of 3 s took 30 substeps, and the
@@ -567,6 +571,12 @@ def _solve_step(label, solver, **extra) -> dict:
             "iterations": solver.counters.iterations}
 
 
+def _standing(solver) -> tuple:
+    """How two solves of one problem compare, better first: converged, then finite, then cheaper."""
+    cost = float(solver.cost.value(solver.z))
+    return solver.status is Status.CONVERGED, np.isfinite(cost), -cost if np.isfinite(cost) else 0.0
+
+
 def _give_up(a, solver, why):
     """Mark the attempt ``a`` of a still running ``solver`` as stopped early, for ``why``."""
     a.status, a.stopped_early = Status.MAX_ITERATIONS.value, True
@@ -840,8 +850,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     def coarse_grid(tf=None):
         """The problem on a grid :data:`COARSE_GRID_FACTOR` times coarser over the same tf (or
         ``tf``), with its transcription and discretisation: integrated as coarsely as
-        continuation's steps, since its solves only make guesses."""
-        coarse = cont.problem_at_tf(problem, problem.tf if tf is None else tf, N=problem.N // COARSE_GRID_FACTOR)
+        continuation's steps, since its solves only make guesses. A grid of fewer than
+        :data:`COARSE_GRID_MIN` intervals keeps its own count."""
+        n = problem.N // COARSE_GRID_FACTOR if problem.N // COARSE_GRID_FACTOR >= COARSE_GRID_MIN else problem.N
+        coarse = cont.problem_at_tf(problem, problem.tf if tf is None else tf, N=n)
         tr = transcription
         if isinstance(tr, MultipleShooting):
             substep = max(tr.max_substep, cont.CONTINUATION_DEFAULTS["max_substep"][kind])
@@ -900,35 +912,42 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         for level in range(PUMP_TIMING_REFINEMENTS if not stretched and spacing > 0.0 else 0):
             # not stretched, the coarse grid ranks the problem's own timings: halve the spacing
             # around the cheapest
+            if not ranked:
+                break
             half = spacing / 2 ** (level + 1)
-            centre = min(ranked)[4] if ranked else None
-            for start in () if centre is None else (centre - half, centre + half):
+            centre = min(ranked)[4]
+            for start in (centre - half, centre + half):
                 if 0.0 <= start <= tf_ref - arc:
                     timing(start)
         if not ranked:
-            raise RuntimeError(f"none of {PUMP_TIMING_SAMPLES} pump timings could be solved on the coarse grid")
-        full = coarse_grid() if stretched else None
+            raise RuntimeError(f"none of {len(steps)} pump timings could be solved on the coarse grid")
+        over_tf = coarse_grid() if stretched else None
         best = None
         for _, _, _, sc, _ in sorted(ranked)[:PUMP_TIMING_KEPT]:
             ref = sc.result("pump-timing")
             if stretched:
                 lowest = float(ref.t[np.argmin(ref.X[:, 0])])
                 end = tf_ref - STRETCH_BEFORE_END
-                window = (min(lowest + STRETCH_AFTER_LOWEST_SPEED, end), end)
-                # the stretched climb settles on the coarse grid over tf first (10 cc/s, 300 s:
-                # 2.5 s in all, against 3.5 s straight onto the problem's grid)
-                sw = run(*full, cont.transfer_guess(ref, full[2], window), PUMP_ARC_ITERATIONS)
+                # at least two of the reference's intervals, wherever its speed is lowest
+                window = (max(min(lowest + STRETCH_AFTER_LOWEST_SPEED, end - 2 * tf_ref / coarse.N), 0.0), end)
+                try:
+                    # the stretched climb settles on the coarse grid over tf first (10 cc/s,
+                    # 300 s: 2.5 s in all, against 3.5 s straight onto the problem's grid)
+                    sw = run(*over_tf, cont.transfer_guess(ref, over_tf[2], window), PUMP_ARC_ITERATIONS)
+                except ValueError as exc:     # a window its pump arc fills: this timing cannot stretch
+                    steps.append({"problem": "stretched", "window": window, "status": "guess_failed",
+                                  "message": str(exc)})
+                    continue
                 steps.append(_solve_step("stretched", sw, window=window))
-                ref = sw.result("pump-timing") if np.all(np.isfinite(sw.z)) else None
-            if ref is None:
-                continue
+                if not np.all(np.isfinite(sw.z)):
+                    continue
+                ref = sw.result("pump-timing")
             sf = run(problem, transcription, disc, cont.transfer_guess(ref, disc), budget)
             steps.append(_solve_step("problem's grid", sf))
-            if best is None or (sf.status is Status.CONVERGED, -sf.cost.value(sf.z)) > \
-                    (best.status is Status.CONVERGED, -best.cost.value(best.z)):
+            if best is None or _standing(sf) > _standing(best):
                 best = sf
         if best is None:
-            raise RuntimeError("the stretched pump timings diverged on the coarse grid")
+            raise RuntimeError("none of the kept pump timings could be stretched to tf")
         return best, steps
 
     def coarse_first(name, budget, pause=None):
@@ -991,7 +1010,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 s, steps = pump_arcs_start(budget, pause)
             elif name == "pump-timing":
                 s, steps = pump_timing_start(budget, pause)
-            elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= 10:
+            elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= COARSE_GRID_MIN:
                 s, steps = coarse_first(name, budget, pause)
             elif name == "fixed-pump":
                 s, steps = fixed_pump_start(budget, pause)
@@ -1164,7 +1183,7 @@ def _refine(sched, problem, transcription, run, tol, progress):
         and history[-1].get("state_change_scaled", np.inf) <= tol
     cur.counters["accuracy_met"] = bool(converged)
     if not converged:
-        last = history[-1]
+        last = next((h for h in reversed(history) if "cost_change_rel" in h), {})
         change = (f"; against the grid before, the cost changed {last['cost_change_rel']:.1e} and the states "
                   f"{last['state_change_scaled']:.1e} (scaled)") if "cost_change_rel" in last else ""
         cur.counters["accuracy_note"] = f"{tol:g} not met on N = {cur.problem.N} ({stopped}){change}"

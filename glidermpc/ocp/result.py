@@ -23,10 +23,10 @@ __all__ = ["Result", "Edges", "fly_out"]
 #: Absolute tolerance of the fly-out's integrator, in each state's SI unit.
 FLYOUT_ATOL = 1e-12
 
-#: Points per interval at which a result's path between the nodes is checked against the state
-#: bounds [-] (the transcription holds them at the nodes only). At 40 cc/s, tf = 120 s, 20 and 200
-#: found the same lowest speed to 1e-7 m/s.
-BETWEEN_NODES_POINTS = 20
+#: Parts each interval is split into where a result's path between the nodes is checked against
+#: the state bounds [-] (the transcription holds them at the nodes only; the 19 points inside are
+#: checked). At 40 cc/s, tf = 120 s, 20 and 200 found the same lowest speed to 1e-7 m/s.
+BETWEEN_NODES_SUBDIVISIONS = 20
 
 
 def _interval_controls(result):
@@ -322,39 +322,48 @@ class Result:
             self.flyout["between_nodes"] = between
         return self.flyout
 
-    def between_nodes(self, points: int = BETWEEN_NODES_POINTS) -> dict:
+    def between_nodes(self, subdivisions: int = BETWEEN_NODES_SUBDIVISIONS) -> dict:
         """How the path between the nodes meets the state bounds, which the transcription holds
         at the nodes only: for each state with a finite bound, its lowest (or highest) value
-        along the schedule's own integration (:meth:`state_at`), when, and by how much it passes
-        the bound (``excess`` > 0; SI units).
+        along the path between the nodes (:meth:`state_at`: multiple shooting's own integration
+        from each node, or a collocation's polynomial), when, and by how much it passes the bound
+        (``excess`` > 0; SI units). A state that is not finite there is reported with
+        ``extreme`` and ``excess`` NaN.
 
         Parameters
         ----------
-        points : int
-            Points per interval.
+        subdivisions : int
+            Parts each interval is split into; the points between them are checked.
         """
-        if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 2:
-            raise ValueError(f"points must be an integer of at least 2 (points per interval), got {points!r}")
+        if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) or subdivisions < 2:
+            raise ValueError(f"subdivisions must be an integer of at least 2 (parts of each interval), "
+                             f"got {subdivisions!r}")
         prob = self.problem
         lo, hi = np.asarray(prob.x_lo, float), np.asarray(prob.x_hi, float)
         bounded = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
         if bounded.size == 0:
             return {}
-        frac = np.arange(1, points) / points
+        frac = np.arange(1, subdivisions) / subdivisions
         tq = (self.t[:-1, None] + np.diff(self.t)[:, None] * frac[None, :]).ravel()
         with np.errstate(all="ignore"):
             Xq = self.state_at(tq)
         out = {}
         for i in bounded:
-            name = self.model.state_names[i]
+            name, x = self.model.state_names[i], Xq[:, i]
+            if not np.all(np.isfinite(x)):
+                k = int(np.flatnonzero(~np.isfinite(x))[0])
+                out[name] = {"bound": "lower" if np.isfinite(lo[i]) else "upper",
+                             "limit": float(lo[i] if np.isfinite(lo[i]) else hi[i]), "extreme": float("nan"),
+                             "t": float(tq[k]), "excess": float("nan")}
+                continue
             if np.isfinite(lo[i]):
-                k = int(np.argmin(Xq[:, i]))
-                out[name] = {"bound": "lower", "limit": float(lo[i]), "extreme": float(Xq[k, i]), "t": float(tq[k]),
-                             "excess": float(lo[i] - Xq[k, i])}
+                k = int(np.argmin(x))
+                out[name] = {"bound": "lower", "limit": float(lo[i]), "extreme": float(x[k]), "t": float(tq[k]),
+                             "excess": float(lo[i] - x[k])}
             if np.isfinite(hi[i]):
-                k = int(np.argmax(Xq[:, i]))
-                entry = {"bound": "upper", "limit": float(hi[i]), "extreme": float(Xq[k, i]), "t": float(tq[k]),
-                         "excess": float(Xq[k, i] - hi[i])}
+                k = int(np.argmax(x))
+                entry = {"bound": "upper", "limit": float(hi[i]), "extreme": float(x[k]), "t": float(tq[k]),
+                         "excess": float(x[k] - hi[i])}
                 if name not in out or entry["excess"] > out[name]["excess"]:
                     out[name] = entry
         return out

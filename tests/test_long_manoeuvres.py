@@ -233,7 +233,8 @@ def test_slow_pump_default_is_no_worse_than_multistart():
 
 @pytest.mark.parametrize("window, error", [((90.0, 50.0), ValueError), ((-1.0, 50.0), ValueError),
                                            ((50.0, 121.0), ValueError), ((float("nan"), 50.0), ValueError),
-                                           ("50-90", TypeError), ((50.0,), TypeError)])
+                                           ("50-90", TypeError), ((50.0,), TypeError),
+                                           ((50.2, 50.7), ValueError)])      # no whole interval inside
 def test_a_bad_window_is_refused_naming_it(window, error):
     from glidermpc.glider.continuation import transfer_guess
     from glidermpc.ocp.shooting import MultipleShooting

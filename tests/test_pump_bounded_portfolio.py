@@ -241,3 +241,25 @@ def test_the_pump_timing_search_at_and_below_the_rate_limit():
     assert np.abs(pump_rate_ccps_from_U(r.control_at(r.t)[:, 1])).max() <= 40.0 * (1 + 1e-6)
     err = r.flyout["target_error"]
     assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+
+
+def test_every_kept_timing_stretches_and_a_small_grid_is_searched_as_it_is(monkeypatch):
+    # 60 cc/s, tf = 300 s, all five timings kept: the latest reaches its lowest speed near the
+    # reference's end, yet its window still spans two of the reference's intervals (a window of
+    # none had failed the whole start); and the gentle branch, near the unbounded optimum
+    # (0.3383), is kept far below the climbing one (about 1.04)
+    import glidermpc.glider.pullup as pullup
+    from glidermpc.glider.pullup import COARSE_GRID_MIN, PUMP_TIMING_CLIMB, rate_limit_time
+
+    monkeypatch.setattr(pullup, "PUMP_TIMING_KEPT", 5)
+    p = report_problem(tf=300.0, pump_max=U_from_pump_rate_ccps(60.0))
+    r = solve_pullup(p, strategy="pump-timing", fly_out=False)
+    assert r.status == "converged" and r.cost < 0.35
+    tf_ref = rate_limit_time(p) + PUMP_TIMING_CLIMB
+    windows = [s["window"] for s in r.attempts[0].steps if s["problem"] == "stretched"]
+    assert len(windows) == 5
+    assert all(w[1] - w[0] >= 2 * tf_ref / (p.N // 4) * (1 - 1e-12) for w in windows)
+    # seven intervals cannot be coarsened fourfold: the timings are solved on the seven
+    small = solve_pullup(report_problem(tf=120.0, N=7, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
+    assert 7 // 4 < COARSE_GRID_MIN and small.status == "converged"
+    assert all(s["N"] == 7 for s in small.attempts[0].steps if s["problem"] == "pump timing")

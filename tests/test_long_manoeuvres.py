@@ -115,7 +115,7 @@ def test_point_mass_long_tf_with_a_bounded_pump(tf):
     assert r.cost == pytest.approx(min(converged), rel=1e-6)
 
 
-@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3328991), (150.0, 1.2638102), (300.0, 1.2466734)])
+@pytest.mark.parametrize("tf, cost", [(61.0, 1.4155542), (90.0, 1.3328991), (150.0, 1.2617416), (300.0, 1.2466734)])
 def test_bounded_pump_long_tf_costs(tf, cost):
     # measured with a 40 cc/s pump and the speed floor: the cost falls slowly with tf (the four
     # starts this replaced ran alone to their ends are checked no cheaper in

@@ -56,7 +56,7 @@ STRATEGIES = {
 }
 STRATEGIES.update({name: (name,) for name in STRATEGIES["multistart"] if name not in STRATEGIES})
 # a bounded pump's timings scanned, each solved to its end (PUMP_ARC_TIMINGS): slower than the
-# default, and cheaper in 3 of 16 cases measured, by up to 0.16 % (benchmarks/bench_branch_scan.py)
+# default, and cheaper in 2 of 16 cases measured, by up to 0.10 % (benchmarks/bench_branch_scan.py)
 STRATEGIES["pump-arcs"] = ("pump-arcs",)
 # a bounded pump's timings solved at the pull-up's own length, the cheapest stretched to tf
 STRATEGIES["pump-timing"] = ("pump-timing",)
@@ -69,10 +69,10 @@ STRATEGIES["pump-timing"] = ("pump-timing",)
 #: second, calls an infeasible request so within a few iterations (a 5 cc/s pump at tf = 30 s:
 #: 11 iterations, 0.1 s). Measured over 10-40 cc/s and tf up to 300 s, with the forward-flight
 #: floor (16 cases, one run alternating with the four starts this replaced, dive-then-climb,
-#: continuation, straight and the held pump freed): 10 cheaper by 0.13-0.96 %, 6 equal, 18.9-19.2
-#: s in all against 20.0-20.2 s. A scan of nine timings each solved to its end
-#: (benchmarks/bench_branch_scan.py, ``pump-arcs``) is cheaper in 3 of the 16, by 0.02-0.16 %
-#: (before, in 10, by 0.13-0.86 %), dearer in 2 and equal in 11.
+#: continuation, straight and the held pump freed): 10 cheaper by 0.13-0.96 %, 6 equal, 19.3-20.2
+#: s in all against 20.2-20.6 s. A scan of nine timings each solved to its end
+#: (benchmarks/bench_branch_scan.py, ``pump-arcs``) is cheaper in 2 of the 16, by 0.02-0.10 %
+#: (before, in 10, by 0.13-0.86 %), dearer in 2 and equal in 12.
 PUMP_BOUNDED_STARTS = ("pump-timing", "dive-then-climb")
 
 #: Starts that, under a bounded pump rate, are solved first on a grid
@@ -134,6 +134,16 @@ PUMP_TIMING_SAMPLES = 5
 #: this many times around the cheapest [-]: 40 cc/s at 90 s 1.3328991 against 1.3371861 with
 #: none, at 120 s 1.2764860 against 1.2820056.
 PUMP_TIMING_REFINEMENTS = 2
+
+#: Up to this much stretch of the reference [s], the spacing of its timings is also halved once
+#: around the cheapest, and that timing goes on too. Without it the cost jumped 0.41 % as tf
+#: passed the reference's length (40 cc/s: 1.2759193 at 120.76 s, 1.2811069 at 120.78 s), and
+#: rose with tf up to 130 s; with it 40 cc/s costs fall with tf from 120.76 to 180 s (1.2759190
+#: to 1.2543752), and rise 0.03 % where the stretch passes 60 s (1.2548063 at 182 s). Beyond
+#: that it changed no cost measured (40 cc/s at 200 s, 30 and 20 cc/s at 300 s, 10 cc/s at
+#: 300 s), and took 0.2-0.6 s more; within it, 20 cc/s at 200 s took 2.3 s against 1.6 s,
+#: 0.08 % cheaper.
+PUMP_TIMING_NEAR_STRETCH = 60.0
 
 #: The cheapest timings that go on to the problem's grid [-]: with one, 7 of the 16 cases ended
 #: dearer, by up to 1.5 % (the coarse grid ranks them only roughly); a third changed no cost in
@@ -909,9 +919,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         for start in np.linspace(0.0, tf_ref - arc, samples):
             timing(start)
         stretched = problem.tf > tf_ref
-        for level in range(PUMP_TIMING_REFINEMENTS if not stretched and spacing > 0.0 else 0):
-            # not stretched, the coarse grid ranks the problem's own timings: halve the spacing
-            # around the cheapest
+        base = sorted(ranked)[:PUMP_TIMING_KEPT]
+        # a short stretch also takes the reference's own best timing, a halving finer
+        near = stretched and problem.tf - tf_ref <= PUMP_TIMING_NEAR_STRETCH
+        levels = PUMP_TIMING_REFINEMENTS if not stretched else (1 if near else 0)
+        for level in range(levels if spacing > 0.0 else 0):
+            # the coarse grid ranks the reference's timings: halve the spacing around the cheapest
             if not ranked:
                 break
             half = spacing / 2 ** (level + 1)
@@ -923,7 +936,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             raise RuntimeError(f"none of {len(steps)} pump timings could be solved on the coarse grid")
         over_tf = coarse_grid() if stretched else None
         best = None
-        for _, _, _, sc, _ in sorted(ranked)[:PUMP_TIMING_KEPT]:
+        kept = sorted(ranked)[:PUMP_TIMING_KEPT]
+        if near:
+            finest = min(ranked)
+            kept = base + ([finest] if all(finest[2] != b[2] for b in base) else [])
+        for _, _, _, sc, _ in kept:
             ref = sc.result("pump-timing")
             if stretched:
                 lowest = float(ref.t[np.argmin(ref.X[:, 0])])

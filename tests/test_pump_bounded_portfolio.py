@@ -263,3 +263,17 @@ def test_every_kept_timing_stretches_and_a_small_grid_is_searched_as_it_is(monke
     small = solve_pullup(report_problem(tf=120.0, N=7, pump_max=U_from_pump_rate_ccps(40.0)), fly_out=False)
     assert 7 // 4 < COARSE_GRID_MIN and small.status == "converged"
     assert all(s["N"] == 7 for s in small.attempts[0].steps if s["problem"] == "pump timing")
+
+
+@pytest.mark.slow
+def test_the_cost_does_not_jump_where_the_search_starts_to_stretch():
+    # 40 cc/s: just below the reference's length the timings are searched at tf itself, just
+    # above they are stretched to it; a longer manoeuvre must cost no more (it jumped 0.41 %
+    # there before the short stretch also took the reference's finer timing)
+    from glidermpc.glider.pullup import PUMP_TIMING_CLIMB, rate_limit_time
+
+    bound = U_from_pump_rate_ccps(40.0)
+    ref = rate_limit_time(report_problem(tf=100.0, pump_max=bound)) + PUMP_TIMING_CLIMB
+    costs = [solve_pullup(report_problem(tf=tf, pump_max=bound), fly_out=False).cost
+             for tf in (ref - 0.01, ref + 0.01, ref + 9.0)]
+    assert costs[1] <= costs[0] * (1 + 1e-5) and costs[2] <= costs[1] * (1 + 1e-5)

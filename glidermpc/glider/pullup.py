@@ -581,6 +581,12 @@ def _solve_step(label, solver, **extra) -> dict:
             "iterations": solver.counters.iterations}
 
 
+def _coarse_intervals(n: int) -> int:
+    """Intervals of the coarse grid for a problem of ``n``: :data:`COARSE_GRID_FACTOR` times
+    fewer, or ``n`` itself where that would leave fewer than :data:`COARSE_GRID_MIN`."""
+    return n // COARSE_GRID_FACTOR if n // COARSE_GRID_FACTOR >= COARSE_GRID_MIN else n
+
+
 def _standing(solver) -> tuple:
     """How two solves of one problem compare, better first: converged, then finite, then cheaper."""
     cost = float(solver.cost.value(solver.z))
@@ -862,8 +868,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         ``tf``), with its transcription and discretisation: integrated as coarsely as
         continuation's steps, since its solves only make guesses. A grid of fewer than
         :data:`COARSE_GRID_MIN` intervals keeps its own count."""
-        n = problem.N // COARSE_GRID_FACTOR if problem.N // COARSE_GRID_FACTOR >= COARSE_GRID_MIN else problem.N
-        coarse = cont.problem_at_tf(problem, problem.tf if tf is None else tf, N=n)
+        coarse = cont.problem_at_tf(problem, problem.tf if tf is None else tf, N=_coarse_intervals(problem.N))
         tr = transcription
         if isinstance(tr, MultipleShooting):
             substep = max(tr.max_substep, cont.CONTINUATION_DEFAULTS["max_substep"][kind])
@@ -919,7 +924,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         for start in np.linspace(0.0, tf_ref - arc, samples):
             timing(start)
         stretched = problem.tf > tf_ref
-        base = sorted(ranked)[:PUMP_TIMING_KEPT]
+        kept = sorted(ranked)[:PUMP_TIMING_KEPT]
         # a short stretch also takes the reference's own best timing, a halving finer
         near = stretched and problem.tf - tf_ref <= PUMP_TIMING_NEAR_STRETCH
         levels = PUMP_TIMING_REFINEMENTS if not stretched else (1 if near else 0)
@@ -934,12 +939,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                     timing(start)
         if not ranked:
             raise RuntimeError(f"none of {len(steps)} pump timings could be solved on the coarse grid")
+        if not stretched:
+            kept = sorted(ranked)[:PUMP_TIMING_KEPT]      # the halved timings compete with the first
+        elif near and min(ranked) not in kept:
+            kept.append(min(ranked))
         over_tf = coarse_grid() if stretched else None
         best = None
-        kept = sorted(ranked)[:PUMP_TIMING_KEPT]
-        if near:
-            finest = min(ranked)
-            kept = base + ([finest] if all(finest[2] != b[2] for b in base) else [])
         for _, _, _, sc, _ in kept:
             ref = sc.result("pump-timing")
             if stretched:
@@ -1027,7 +1032,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 s, steps = pump_arcs_start(budget, pause)
             elif name == "pump-timing":
                 s, steps = pump_timing_start(budget, pause)
-            elif name in COARSE_FIRST_STARTS and pump_bounded and problem.N // COARSE_GRID_FACTOR >= COARSE_GRID_MIN:
+            elif name in COARSE_FIRST_STARTS and pump_bounded and _coarse_intervals(problem.N) < problem.N:
                 s, steps = coarse_first(name, budget, pause)
             elif name == "fixed-pump":
                 s, steps = fixed_pump_start(budget, pause)

@@ -347,25 +347,26 @@ class Result:
         tq = (self.t[:-1, None] + np.diff(self.t)[:, None] * frac[None, :]).ravel()
         with np.errstate(all="ignore"):
             Xq = self.state_at(tq)
+        def entry(bound, limit, k, extreme, excess):
+            return {"bound": bound, "limit": float(limit), "extreme": float(extreme), "t": float(tq[k]),
+                    "excess": float(excess)}
+
         out = {}
         for i in bounded:
             name, x = self.model.state_names[i], Xq[:, i]
+            found = []
             if not np.all(np.isfinite(x)):
                 k = int(np.flatnonzero(~np.isfinite(x))[0])
-                out[name] = {"bound": "lower" if np.isfinite(lo[i]) else "upper",
-                             "limit": float(lo[i] if np.isfinite(lo[i]) else hi[i]), "extreme": float("nan"),
-                             "t": float(tq[k]), "excess": float("nan")}
+                bound, limit = ("lower", lo[i]) if np.isfinite(lo[i]) else ("upper", hi[i])
+                out[name] = entry(bound, limit, k, np.nan, np.nan)
                 continue
             if np.isfinite(lo[i]):
                 k = int(np.argmin(x))
-                out[name] = {"bound": "lower", "limit": float(lo[i]), "extreme": float(x[k]), "t": float(tq[k]),
-                             "excess": float(lo[i] - x[k])}
+                found.append(entry("lower", lo[i], k, x[k], lo[i] - x[k]))
             if np.isfinite(hi[i]):
                 k = int(np.argmax(x))
-                entry = {"bound": "upper", "limit": float(hi[i]), "extreme": float(x[k]), "t": float(tq[k]),
-                         "excess": float(x[k] - hi[i])}
-                if name not in out or entry["excess"] > out[name]["excess"]:
-                    out[name] = entry
+                found.append(entry("upper", hi[i], k, x[k], x[k] - hi[i]))
+            out[name] = max(found, key=lambda e: e["excess"])    # the lower one on a tie
         return out
 
     def _seed(self, flyer):

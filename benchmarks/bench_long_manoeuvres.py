@@ -75,13 +75,14 @@ def main():
                   f"strategy {m.strategy}  default / multistart {r.cost / m.cost:.7f}", flush=True)
         if args.every_start:
             alone = {}
+            problem = problem_at(tf)
             for name in STRATEGIES["multistart"]:
                 try:
-                    check_strategy(problem_at(tf), name)
+                    check_strategy(problem, name)
                 except ValueError:
                     continue                  # a pump-timing search needs a bounded pump
                 t0 = time.perf_counter()
-                a = solve_pullup(problem_at(tf), strategy=name, fly_out=False)
+                a = solve_pullup(problem, strategy=name, fly_out=False)
                 alone[name] = (a.status, a.cost, time.perf_counter() - t0)
             conv = {n: v for n, v in alone.items() if v[0] == "converged"}
             cheapest = min(conv, key=lambda n: conv[n][1]) if conv else None

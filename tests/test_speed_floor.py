@@ -153,7 +153,7 @@ def test_the_path_between_the_nodes_is_checked_against_the_floor(capsys):
                     method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
     lowest = sol.sol(np.linspace(r.t[k], r.t[k + 1], 2001))[0].min()
     assert dip["extreme"] == pytest.approx(lowest, abs=1e-7)
-    for bad in (1, 2.5, True, "20"):
+    for bad in (1, 0, -3, 2.5, float("nan"), True, "20", 10 ** 9):
         with pytest.raises(ValueError, match="subdivisions"):
             r.between_nodes(bad)
     # the report's pull-up has no state bound: nothing to check

@@ -28,6 +28,10 @@ FLYOUT_ATOL = 1e-12
 #: checked). At 40 cc/s, tf = 120 s, 20 and 200 found the same lowest speed to 1e-7 m/s.
 BETWEEN_NODES_SUBDIVISIONS = 20
 
+#: Most parts of an interval that check may take [-]: 10^4 parts of 2000 intervals are 2e7
+#: points of three states, 0.5 GB; more would exhaust the memory rather than refine anything.
+BETWEEN_NODES_SUBDIVISIONS_MAX = 10_000
+
 
 def _interval_controls(result):
     """The result's control history as u(t), with ``by_interval(k)``: the hold of interval k
@@ -335,9 +339,10 @@ class Result:
         subdivisions : int
             Parts each interval is split into; the points between them are checked.
         """
-        if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) or subdivisions < 2:
-            raise ValueError(f"subdivisions must be an integer of at least 2 (parts of each interval), "
-                             f"got {subdivisions!r}")
+        if (isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer))
+                or not 2 <= subdivisions <= BETWEEN_NODES_SUBDIVISIONS_MAX):
+            raise ValueError(f"subdivisions must be an integer in [2, {BETWEEN_NODES_SUBDIVISIONS_MAX}] (parts of "
+                             f"each interval), got {subdivisions!r}")
         prob = self.problem
         lo, hi = np.asarray(prob.x_lo, float), np.asarray(prob.x_hi, float)
         bounded = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))

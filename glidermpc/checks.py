@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import numbers
 
-__all__ = ["real", "integer", "vector", "interval_text"]
+__all__ = ["real", "integer", "vector", "interval_text", "require_extra"]
 
 
 def interval_text(lo, hi, lo_open=False, hi_open=False, unit="") -> str:
@@ -133,3 +133,28 @@ def vector(name: str, value, n: int | None = None, lo=-math.inf, hi=math.inf, *,
     if np.any(a < lo) or np.any(a > hi):
         raise ValueError(f"{name} must lie {interval_text(lo, hi, unit=unit)}, got {a.tolist()}")
     return a
+
+
+def require_extra(purpose: str, extra: str, modules) -> None:
+    """Refuse, before any work, when an optional extra's packages are missing.
+
+    Parameters
+    ----------
+    purpose : str
+        What needs them, as the message starts ("OG1 output").
+    extra : str
+        The extra that brings them (``pip install 'glidermpc[extra]'``).
+    modules : sequence of str
+        The modules to import.
+
+    Raises
+    ------
+    ValueError
+        One line naming the missing module and the extra that brings it.
+    """
+    for module in modules:
+        try:
+            __import__(module)
+        except ImportError:
+            raise ValueError(f"{purpose} needs {module!r}: install the optional extra, "
+                             f"pip install 'glidermpc[{extra}]' ({', '.join(modules)})") from None

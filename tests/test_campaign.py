@@ -137,3 +137,18 @@ def test_campaign_cli_on_dask_resumes_and_summarises(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["controllers"]["slocum-pd"]["n"] == 3
     assert "slocum-pd" in capsys.readouterr().out
+
+
+def test_a_campaign_without_its_extra_is_refused_before_any_work(tmp_path, monkeypatch, capsys):
+    # without dask.distributed the campaign had solved its offline plan, then failed with a bare
+    # ModuleNotFoundError; now one line names the module and the extra, and nothing is written
+    import sys
+
+    from glidermpc.cli import main
+
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)      # import then raises ImportError
+    out = tmp_path / "c"
+    assert main(["campaign", "--seeds", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "'dask.distributed'" in err and "pip install 'glidermpc[campaign]'" in err
+    assert "\n" not in err and "Traceback" not in err and not out.exists()

@@ -88,6 +88,9 @@ def run(args) -> int:
     """Plan once, fly every (seed, controller) on dask, write rows as they end, summarise."""
     from sim.scenario import load_scenario
 
+    from glidermpc.checks import require_extra
+
+    require_extra("glidermpc campaign", "campaign", ("dask.distributed", "pandas"))
     out = Path(args.out)
     try:
         scenario = load_scenario(args.scenario)

@@ -108,11 +108,9 @@ def require_og1() -> None:
     ValueError
         One line naming the missing package and the extra that brings it.
     """
-    for module in ("xarray", "netCDF4", "gsw"):
-        try:
-            _need(module)
-        except ImportError as exc:
-            raise ValueError(str(exc)) from None
+    from glidermpc.checks import require_extra
+
+    require_extra("OG1 output", "og1", ("xarray", "netCDF4", "gsw"))
 
 
 @dataclass

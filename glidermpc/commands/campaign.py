@@ -90,7 +90,7 @@ def run(args) -> int:
 
     from glidermpc.checks import require_extra
 
-    require_extra("glidermpc campaign", "campaign", ("dask.distributed", "pandas"))
+    require_extra("a campaign", "campaign", ("dask.distributed", "pandas"))
     out = Path(args.out)
     try:
         scenario = load_scenario(args.scenario)

@@ -41,6 +41,13 @@ ACTIVE_BOUND_CURVATURE_MAX = 1e6
 #: are settled. Before, the variable is free to cross to another bound (a terminal box on
 #: gamma(tf): held from the second iteration at 5e-3, it stayed on the steeper, dearer edge).
 HELD_BOUND_DEFECT = 1e-4
+#: A defect row whose QP multiplier is at least this fraction of its L1 weight is held by the
+#: weight [-] (at 1 its virtual control is in play): at a stationary point whose defects are not
+#: met, the weights are raised tenfold while any row is.
+SATURATED_WEIGHT = 0.75
+#: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
+#: below this [-] (see :meth:`SCPSolver._update_weights`).
+WEIGHT_DECAY_DEFECT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -60,11 +67,14 @@ class SCPSettings:
     shrink, grow : float
         Factors applied to the radius.
     penalty : float
-        Initial weight of the L1 penalty on scaled defects.
+        Initial weight of the L1 penalty on each scaled defect.
     penalty_dual_factor : float
-        After each accepted step the weight is raised, if need be, to this multiple of the
-        largest defect multiplier of the QP: just above what makes the L1 penalty exact. A
-        weight far above it makes the merit all defect, and the steps crawl.
+        Each defect row has its own weight (a weighted L1 merit). After each accepted step a
+        row's weight moves towards this multiple of its QP multiplier, just above what makes
+        the penalty exact: up to it at once, down to it by halves (Powell's rule). A weight
+        far above its row's multiplier makes the merit all defect, and the steps crawl.
+    penalty_min : float
+        Least weight of a row, whatever its multiplier.
     penalty_max : float
         Largest penalty before a problem is called infeasible.
     tol_step : float
@@ -96,7 +106,8 @@ class SCPSettings:
     shrink: float = 0.5          # radius factor on shrinking
     grow: float = 2.0            # radius factor on growing
     penalty: float = 100.0       # initial L1 weight on scaled defects, per unit of normalised cost
-    penalty_dual_factor: float = 2.0  # keep the L1 weight >= this times the largest defect multiplier
+    penalty_dual_factor: float = 2.0  # each row's L1 weight tends to this times its defect multiplier
+    penalty_min: float = 1.0     # least L1 weight of a row [normalised cost per scaled defect]
     penalty_max: float = 1e9     # largest penalty before a problem is called infeasible
     tol_step: float = 1e-6       # convergence: inf-norm of the scaled step
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
@@ -117,6 +128,8 @@ class SCPSettings:
             raise ValueError("SCPSettings needs 0 < rho_accept <= rho_shrink < rho_grow < 1")
         if not (0 < self.shrink < 1 < self.grow):
             raise ValueError("SCPSettings needs 0 < shrink < 1 < grow")
+        if not self.penalty_min <= self.penalty <= self.penalty_max:
+            raise ValueError("SCPSettings needs penalty_min <= penalty <= penalty_max")
         if not self.radius_min <= self.radius0 <= self.radius_max:
             raise ValueError("SCPSettings needs radius_min <= radius0 <= radius_max")
 
@@ -363,11 +376,35 @@ class SCPSolver:
         self.message = message
         self.solve_time_s = time.perf_counter() - self._t_start
 
-    def _set_penalty(self, penalty):
-        self.penalty = penalty
-        self.qp.set_penalty(penalty)
+    def _set_weights(self, weights):
+        """New L1 weights of the defect rows; the merit of the current point follows."""
+        if np.any(weights > self.qp.weights):
+            self.counters.penalty_raises += 1
+        self.qp.set_weights(weights)
+        self.penalty = self.qp.penalty
         self.merit = self._merit(self.z, self.c)
-        self.counters.penalty_raises += 1
+
+    def _update_weights(self, y_defects):
+        """The defect rows' L1 weights after an accepted step.
+
+        Near feasibility (the linearised defects met, the defects below
+        :data:`WEIGHT_DECAY_DEFECT`), Powell's rule: each row's weight up to
+        ``penalty_dual_factor`` times its multiplier at once, down towards it by halves, never
+        below ``penalty_min``. Before, every row is raised to that multiple of the largest
+        multiplier: a row whose multiplier is small while the defects are still being closed
+        may need a large one at the solution, and a light weight lets the steps trade its
+        defect for cost.
+        """
+        s = self.settings
+        target = s.penalty_dual_factor * np.abs(y_defects)
+        w = self.qp.weights
+        if self._last_virtual <= s.tol_defect and self.defect_norm <= WEIGHT_DECAY_DEFECT:
+            new = np.maximum(target, 0.5 * (w + target))
+        else:
+            new = np.maximum(w, target.max(initial=0.0))
+        new = np.clip(new, s.penalty_min, s.penalty_max)
+        if not np.array_equal(new, w):
+            self._set_weights(new)
 
     # -- the loop -----------------------------------------------------------------
     def step(self) -> Status:
@@ -460,10 +497,8 @@ class SCPSolver:
             held = active & self._active if active is not None and self._active is not None else None
             self._held = held if held is not None and held.any() else None
             self._active = active
-            needed = s.penalty_dual_factor * float(np.abs(sol.y[:self.qp.n_c]).max(initial=0.0))
-            if self.penalty < needed:
-                self._set_penalty(min(needed, s.penalty_max))
             self._last_virtual = float(np.abs(nu).max()) if nu.size else 0.0
+            self._update_weights(sol.y[:self.qp.n_c])
             cnt.accepted += 1
         else:
             cnt.rejected += 1
@@ -530,13 +565,16 @@ class SCPSolver:
                              f"converged in {self.counters.iterations} iterations "
                              f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
                 return
-            y = np.abs(sol.y[:self.qp.n_c]) if sol.y is not None else np.zeros(1)
+            y = np.abs(sol.y[:self.qp.n_c]) if sol.y is not None else np.zeros(self.qp.n_c)
             # a raised penalty that no longer shrinks the violation means the defects cannot be
             # met: stop there instead of climbing to penalty_max
             shrinking = self._defect_at_raise is None or self.defect_norm < 0.9 * self._defect_at_raise
-            if self.penalty < s.penalty_max and y.max() >= 0.5 * self.penalty and shrinking:
+            # a row whose multiplier is near its weight leans on its virtual control (Powell's
+            # rule leaves the others at twice theirs or more)
+            w = self.qp.weights
+            if self.penalty < s.penalty_max and np.any(y >= SATURATED_WEIGHT * w) and shrinking:
                 self._defect_at_raise = self.defect_norm
-                self._set_penalty(min(10.0 * self.penalty, s.penalty_max))
+                self._set_weights(np.minimum(10.0 * w, s.penalty_max))
             else:
                 worst = self.worst_violation()
                 self._finish(Status.INFEASIBLE,

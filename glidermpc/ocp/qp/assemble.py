@@ -3,10 +3,12 @@
 Variables, all scaled by the model's typical magnitudes: the step ``d`` in ``z`` (states and
 controls at the nodes), and the virtual control ``nu = nu_plus - nu_minus`` on each defect row.
 
-    minimise   1/2 d' Ps d + qs' d + 1/(2 r^2) |d|^2 + w 1'(nu_plus + nu_minus)
+    minimise   1/2 d' Ps d + qs' d + 1/(2 r^2) |d|^2 + w'(nu_plus + nu_minus)
     subject to Js d - nu_plus + nu_minus = -c / E          (linearised defects, scaled by E)
                lo <= d <= hi                             (bounds, scaled)
                nu_plus, nu_minus >= 0
+
+with w each defect row's L1 weight (the SCP's merit weighs the defects the same way).
 
 The trust region of radius r enters through its multiplier, as the proximal term
 1/(2 r^2) |d|^2 (the Levenberg-Marquardt form of an L2 trust region): the subproblem stays a
@@ -255,6 +257,7 @@ class TrustRegionQP:
                                        np.ones(self.n_var)])
         self.A = pattern.A.copy()
         self.A.data = self._values[self._perm]
+        self.weights = np.full(nc, self.penalty)     # each defect row's L1 weight
         self.q_nu = np.full(2 * nc, self.penalty)
         self._first_node = None
 
@@ -425,7 +428,7 @@ class TrustRegionQP:
         return np.bincount(disc.jac_rows, weights=jac_values * dz[disc.jac_cols], minlength=self.n_c)
 
     def merit(self, z, c) -> float:
-        """Merit: normalised cost plus the L1 penalty on the scaled defects.
+        """Merit: normalised cost plus the weighted L1 penalty on the scaled defects.
 
         Parameters
         ----------
@@ -434,13 +437,25 @@ class TrustRegionQP:
         c : ndarray
             Defects at ``z``.
         """
-        return self.cost.value(z) / self.cost_scale + self.penalty * float(np.abs(c / self.c_scale).sum())
+        return self.cost.value(z) / self.cost_scale + float(self.weights @ np.abs(c / self.c_scale))
 
     def model_merit(self, z_new, nu) -> float:
         """The subproblem's merit of a step to ``z_new`` with scaled virtual control ``nu``."""
-        return self.cost.value(z_new) / self.cost_scale + self.penalty * float(np.abs(nu).sum())
+        return self.cost.value(z_new) / self.cost_scale + float(self.weights @ np.abs(nu))
 
     def set_penalty(self, penalty: float) -> None:
-        """Change the L1 penalty weight (only the QP's linear term changes)."""
-        self.penalty = float(penalty)
-        self.q_nu[:] = self.penalty
+        """Give every defect row the L1 weight ``penalty`` (only the QP's linear term changes)."""
+        self.set_weights(np.full(self.n_c, float(penalty)))
+
+    def set_weights(self, weights) -> None:
+        """Give each defect row its own L1 weight (only the QP's linear term changes).
+
+        Parameters
+        ----------
+        weights : ndarray
+            Weights of the scaled defects, shape ``(n_c,)``, > 0, in normalised cost units.
+        """
+        self.weights = np.asarray(weights, dtype=float).copy()
+        self.penalty = float(self.weights.max(initial=0.0))
+        self.q_nu[:self.n_c] = self.weights
+        self.q_nu[self.n_c:] = self.weights

@@ -55,6 +55,9 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
     """
     nk = n + m
     L = np.zeros((nb, w + 1))
+    base = np.empty((nb, w + 1))
+    h_base = np.empty(n)
+    sign = np.empty(nb)
     h_single = np.ones(n)
     # plain loops, not array expressions: each of those costs numba seconds of compilation
     has_lo = np.empty(n, np.bool_)
@@ -105,6 +108,7 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
     status = 1
     it = 0
     history = np.empty(max_iter + 1)
+    _fill_base(base, h_base, sign, n, m, pos, single, P_row, P_col, P_val, J_row, J_col, J_val, fixed)
     for it in range(max_iter):
         # residuals
         for i in range(n):
@@ -139,8 +143,7 @@ def _ipm(n, m, pos, nb, w, single, P_row, P_col, P_val, J_row, J_col, J_val, q, 
             break
         for i in range(n):
             sigma_diag[i] = z_lo[i] / s_lo[i] * has_lo[i] + z_hi[i] / s_hi[i] * has_hi[i]
-        if not _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag,
-                       fixed, reg):
+        if not _factor(L, base, h_base, sign, n, m, pos, w, single, h_single, J_row, J_val, sigma_diag, fixed, reg):
             status = 2
             break
         # predictor (affine) direction: complementarity targets 0
@@ -234,16 +237,46 @@ def _step_length(n, s_lo, s_hi, z_lo, z_hi, has_lo, has_hi, dd, dz_lo, dz_hi):
 
 
 def _put(L, i, j, v):
-    """Add v at KKT position (i, j) of the lower band (either order)."""
+    """Add v at KKT position (i, j) of the lower band (either order); ``L[j, d]`` holds the
+    entry (j + d, j), so that every loop of the factorisation runs along contiguous memory."""
     if i < j:
         i, j = j, i
-    L[i, i - j] += v
+    L[j, i - j] += v
 
 
-def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed,
-            reg):
-    """Fill the band with the regularised KKT matrix and factor it as L D L' in place
-    (D on the diagonal). False on a pivot of the wrong sign.
+def _fill_base(base, h_base, sign, n, m, pos, single, P_row, P_col, P_val, J_row, J_col, J_val, fixed):
+    """The part of the KKT band that stays the same over one solve's iterations: the Hessian's
+    and the equality rows' entries (a singleton's Hessian diagonal goes to ``h_base``), and the
+    sign each pivot must have (+ for a variable, - for a constraint row)."""
+    for i in range(base.shape[0]):
+        for j in range(base.shape[1]):
+            base[i, j] = 0.0
+    for i in range(n):
+        h_base[i] = 0.0
+    for e in range(P_val.size):
+        r, c = P_row[e], P_col[e]
+        if single[r] >= 0:
+            h_base[r] += P_val[e]            # a singleton's only Hessian entry is its diagonal
+            continue
+        if fixed[r] or fixed[c]:
+            continue
+        _put(base, pos[r], pos[c], P_val[e])
+    for e in range(J_val.size):
+        c = J_col[e]
+        if fixed[c] or single[c] >= 0:
+            continue
+        _put(base, pos[n + J_row[e]], pos[c], J_val[e])
+    for i in range(n):
+        if single[i] < 0:
+            sign[pos[i]] = 1.0
+    for k in range(m):
+        sign[pos[n + k]] = -1.0
+
+
+def _factor(L, base, h_base, sign, n, m, pos, w, single, h_single, J_row, J_val, sigma_diag, fixed, reg):
+    """The regularised KKT matrix (``base`` plus this iteration's diagonal) factored as L D L'
+    in place (D on the diagonal ``L[:, 0]``, column j of L below it in ``L[j, 1:]``). False on
+    a pivot of the wrong sign.
 
     A singleton variable (``single[i] >= 0``: no Hessian coupling, one equality entry, such as
     a virtual control) is eliminated first: its row's diagonal takes -a^2 / h, h its own
@@ -252,25 +285,11 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
     nb = L.shape[0]
     for i in range(nb):
         for j in range(w + 1):
-            L[i, j] = 0.0
+            L[i, j] = base[i, j]
     for i in range(n):
         if single[i] >= 0:
-            h_single[i] = 1e300 if fixed[i] else sigma_diag[i] + reg    # a fixed one does not move
-    for e in range(P_val.size):
-        r, c = P_row[e], P_col[e]
-        if single[r] >= 0:
-            h_single[r] += P_val[e]          # a singleton's only Hessian entry is its diagonal
-            continue
-        if fixed[r] or fixed[c]:
-            continue
-        _put(L, pos[r], pos[c], P_val[e])
-    for e in range(J_val.size):
-        c = J_col[e]
-        if fixed[c] or single[c] >= 0:
-            continue
-        _put(L, pos[n + J_row[e]], pos[c], J_val[e])
-    for i in range(n):
-        if single[i] >= 0:
+            # a fixed one does not move
+            h_single[i] = 1e300 if fixed[i] else sigma_diag[i] + reg + h_base[i]
             e = single[i]
             L[pos[n + J_row[e]], 0] -= J_val[e] * J_val[e] / h_single[i]
         elif fixed[i]:
@@ -279,47 +298,38 @@ def _factor(L, n, m, pos, w, single, h_single, P_row, P_col, P_val, J_row, J_col
             L[pos[i], 0] += sigma_diag[i] + reg
     for k in range(m):
         L[pos[n + k], 0] -= reg
-    # the sign each pivot must have: + for a variable, - for a constraint row
-    sign = np.empty(nb)
-    for i in range(n):
-        if single[i] < 0:
-            sign[pos[i]] = 1.0
-    for k in range(m):
-        sign[pos[n + k]] = -1.0
-    scaled = np.empty(w + 1)          # L[j, k] D[k] of the column being formed
+    scaled = np.empty(w + 1)          # column j of L D, before it is divided by its pivot
+    # right-looking: each pivot's column updates the block below and to the right of it
     for j in range(nb):
-        k0 = max(0, j - w)
         dj = L[j, 0]
-        for k in range(k0, j):
-            ljk = L[j, j - k]
-            scaled[j - k] = ljk * L[k, 0]
-            dj -= ljk * scaled[j - k]
         if not (dj * sign[j] > 0.0) or not math.isfinite(dj):
             return False
-        L[j, 0] = dj
-        for i in range(j + 1, min(nb, j + w + 1)):
-            v = L[i, i - j]
-            for k in range(max(k0, i - w), j):
-                v -= L[i, i - k] * scaled[j - k]
-            L[i, i - j] = v / dj
+        reach = min(w, nb - 1 - j)
+        for d in range(1, reach + 1):
+            scaled[d] = L[j, d]
+            L[j, d] = scaled[d] / dj
+        for d1 in range(1, reach + 1):
+            f = scaled[d1]
+            col = j + d1
+            for d2 in range(d1, reach + 1):
+                L[col, d2 - d1] -= L[j, d2] * f
     return True
 
 
 def _band_solve(L, w, x):
     """Solve L D L' x = x in place (band order; x may be longer than the band)."""
     nk = L.shape[0]
-    for i in range(nk):
-        v = x[i]
-        for k in range(max(0, i - w), i):
-            v -= L[i, i - k] * x[k]
-        x[i] = v
+    for j in range(nk):
+        v = x[j]
+        for d in range(1, min(w, nk - 1 - j) + 1):
+            x[j + d] -= L[j, d] * v
     for i in range(nk):
         x[i] /= L[i, 0]
-    for i in range(nk - 1, -1, -1):
-        v = x[i]
-        for k in range(i + 1, min(nk, i + w + 1)):
-            v -= L[k, k - i] * x[k]
-        x[i] = v
+    for j in range(nk - 1, -1, -1):
+        v = x[j]
+        for d in range(1, min(w, nk - 1 - j) + 1):
+            v -= L[j, d] * x[j + d]
+        x[j] = v
 
 
 def _kkt_times(n, m, P_row, P_col, P_val, J_row, J_col, J_val, sigma_diag, fixed, v, out):
@@ -388,7 +398,7 @@ def _compiled():
 
         jit = numba.njit(cache=True)
         g = globals()
-        for name in ("_step_length", "_put", "_factor", "_band_solve", "_kkt_times", "_kkt_solve",
+        for name in ("_step_length", "_put", "_fill_base", "_factor", "_band_solve", "_kkt_times", "_kkt_solve",
                      "_solve_refined", "_direction"):
             g[name] = jit(g[name])
         _COMPILED["ipm"] = jit(_ipm)

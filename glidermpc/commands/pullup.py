@@ -34,6 +34,10 @@ def register(sub):
                     help=f"relative accuracy asked of the schedule (solve_pullup's accuracy=TOL): the grid is "
                          f"refined where its error is largest until cost and states agree with the next finer "
                          f"grid's to TOL; {flag_range(acc)}")
+    pu.add_argument("--hold-bounds", action="store_true",
+                    help="hold the state bounds (the speed floor) between the nodes too, not only at them: the "
+                         "grid is refined where the path passes one, until it does by no more than 1e-4 of the "
+                         "state's typical magnitude (0.05 mm/s of speed; solve_pullup's hold_bounds=)")
     pu.add_argument("--shortest-tf", action="store_true",
                     help="actuator sizing: the shortest tf that converges under the actuator bounds, which it "
                          "needs (--pump-max-ccps; for the rigid body also --xcm-rate-max-mmps). The search "
@@ -110,6 +114,10 @@ def run(args) -> int:
     if args.accuracy is not None:
         _check_accuracy_supported(solve_pullup)
         options["accuracy"] = args.accuracy
+    if args.hold_bounds:
+        from glidermpc.glider.pullup import HOLD_BOUNDS_TOLERANCE
+
+        options["hold_bounds"] = HOLD_BOUNDS_TOLERANCE
     if args.shortest_tf:
         found = _shortest_tf(args, options)
         if found is None:
@@ -127,6 +135,8 @@ def run(args) -> int:
     print(f"status      {status}: {message}")
     _print_cost(sched, rigid)
     print(f"iterations  {sched.iterations}   time {sched.solve_time_s * 1e3:.0f} ms   guess {sched.strategy}")
+    if "bounds_between_nodes" in sched.counters:
+        _print_bounds_held(sched)
     if "accuracy" in sched.counters:
         _print_accuracy(sched)
     _print_attempts(sched)
@@ -220,6 +230,22 @@ def _print_attempts(sched):
     if len(found) > 1:
         print("branches    " + "; ".join(f"{k + 1}: J = {b['cost']:.6g} ({', '.join(b['starts'])})"
                                        for k, b in enumerate(found)))
+
+
+def _print_bounds_held(sched):
+    """Whether ``--hold-bounds`` refined the grid, to how many intervals, and what it cost."""
+    c = sched.counters["bounds_between_nodes"]
+    if "held" not in c:
+        if "note" in c:
+            print(f"bounds      between the nodes: {c['note']}")
+        else:
+            print(f"bounds      held between the nodes within {c['tolerance']:g} (scaled) on the grid as it is "
+                  f"(largest excess {c['excess'][0]:.1e})")
+        return
+    print(f"bounds      {'held' if c['held'] else 'NOT held'} between the nodes within {c['tolerance']:g} "
+          f"(scaled): grid N = {c['N'][0]} -> {c['N'][-1]}, largest excess {c['excess'][0]:.1e} -> "
+          f"{c['excess'][-1]:.1e}; cost {c['cost_at_nodes_only']:.7g} with the bounds at the nodes only"
+          + (f" ({c['note']})" if "note" in c else ""))
 
 
 def _print_accuracy(sched):

@@ -21,7 +21,7 @@ from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
 from glidermpc.ocp.qp.registry import BACKENDS
-from glidermpc.ocp.result import Result
+from glidermpc.ocp.result import BETWEEN_NODES_SUBDIVISIONS, Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
@@ -232,6 +232,20 @@ HELD_START_MARGIN = 0.03
 
 #: Costs of two converged starts closer than this (relative) are the same branch.
 BRANCH_RTOL = 1e-6
+
+#: Default of ``solve_pullup(hold_bounds=)``: the largest excess of a state bound between the
+#: nodes a result may keep [scaled by the state's typical magnitude; 1e-4 of the speed's 0.5 m/s
+#: is 0.05 mm/s]. On a uniform grid of 100 intervals the speed floor under a bounded pump was
+#: passed by 2.7 mm/s at tf = 120 s and 14.7 mm/s at 300 s (intervals of 1.2 and 3 s).
+HOLD_BOUNDS_TOLERANCE = 1e-4
+
+#: Most passes of that refinement [-]: at 10-40 cc/s (tf 150-300 s) one or two passes, 9-18
+#: intervals added, brought the excess below the tolerance.
+MAX_BOUND_REFINEMENTS = 5
+
+#: Parts an interval is split into where a bound is passed between its nodes [-] (the excess
+#: falls with the square of the interval's length: a sixteenth).
+BOUND_SPLIT = 4
 
 
 @dataclass(eq=False)
@@ -668,7 +682,8 @@ def check_strategy(problem: OptimalControlProblem, strategy: str) -> None:
 
 def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=None, solver: str = "ipm",
                  transcription=None, settings: SCPSettings | None = None, fly_out: bool = True,
-                 progress=None, accuracy: float | None = None) -> Result:
+                 progress=None, accuracy: float | None = None,
+                 hold_bounds: float | None = None) -> Result:
     """Solve a pull-up by SCP and return its :class:`~glidermpc.ocp.result.Result`.
 
     Parameters
@@ -720,6 +735,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         per-interval error is largest, :mod:`glidermpc.glider.refinement`) until the cost and
         the states agree with the next finer grid's to this tolerance. The result is the
         finest solve; ``counters["refinement"]`` lists the grids. Multiple shooting only.
+    hold_bounds : float or None
+        Largest excess of a state bound between the nodes that the result may keep, in units
+        of each state's typical magnitude (``model.x_scale``; the default 1e-4 is 0.05 mm/s of
+        speed). The transcription holds the bounds at the nodes only; where the path passes one
+        by more (the speed floor under a bounded pump), each such interval and its neighbours
+        are split in four and the problem is solved again from the last solution, up to
+        :data:`MAX_BOUND_REFINEMENTS` times. ``counters["bounds_between_nodes"]`` records the
+        grids. None holds the bounds at the nodes only. Multiple shooting only (another
+        transcription is left as it is, and says so there).
 
     Returns
     -------
@@ -739,6 +763,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         raise TypeError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
     if accuracy is not None:
         accuracy = real("accuracy", accuracy, 0.0, 0.1, lo_open=True, hi_open=True)
+    if hold_bounds is not None:
+        hold_bounds = real("hold_bounds", hold_bounds, 0.0, 0.1, lo_open=True, unit="(scaled)")
     if isinstance(solver, str) and solver not in BACKENDS:
         raise ValueError(f"solver must be one of {sorted(BACKENDS)}, got {solver!r}")
     if settings is not None and not isinstance(settings, SCPSettings):
@@ -1119,6 +1145,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         sched.message += ("; " + str(len(found)) + " branches: " +
                           ", ".join(f"{b['cost']:.6g} ({', '.join(b['starts'])})" for b in found) +
                           f"; kept the cheapest ({chosen.start})")
+    if hold_bounds is not None and sched.success:
+        sched = _hold_bounds(sched, problem, transcription, run, hold_bounds, progress)
+        if "held" in sched.counters["bounds_between_nodes"]:
+            problem = sched.problem                 # the accuracy refinement starts from its grid
     if accuracy is not None and sched.success:
         sched = _refine(sched, problem, transcription, run, accuracy, progress)
     from glidermpc.glider.refinement import discretisation_error
@@ -1136,6 +1166,73 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if chosen.converged:
         chosen.result = sched
     return sched
+
+
+def _excess_between_nodes(result) -> np.ndarray:
+    """Each interval's largest excess of a state bound between its nodes, scaled by the states'
+    typical magnitudes (0 where every bound holds, NaN where the path is not finite)."""
+    sub = BETWEEN_NODES_SUBDIVISIONS
+    prob = result.problem
+    frac = np.arange(1, sub) / sub
+    h = np.diff(result.t)
+    tq = (result.t[:-1, None] + h[:, None] * frac[None, :]).ravel()
+    with np.errstate(all="ignore"):
+        X = result.state_at(tq).reshape(h.size, sub - 1, -1)
+        scale = np.asarray(prob.model.x_scale, float)
+        over = np.maximum(np.asarray(prob.x_lo, float) - X, X - np.asarray(prob.x_hi, float)) / scale
+        return np.max(np.maximum(over, 0.0), axis=(1, 2))
+
+
+def _hold_bounds(sched, problem, transcription, run, tol, progress):
+    """Refine the grid where the path passes a state bound between the nodes by more than
+    ``tol`` (scaled), and solve again from the last solution, until it does nowhere."""
+    from glidermpc.glider.continuation import transfer_guess
+
+    record = {"tolerance": tol}
+    sched.counters["bounds_between_nodes"] = record
+    if not isinstance(transcription, MultipleShooting):
+        record["note"] = "not checked: the grid is refined for multiple shooting only"
+        return sched
+    if not (np.any(np.isfinite(problem.x_lo)) or np.any(np.isfinite(problem.x_hi))):
+        record["note"] = "no state is bounded"
+        return sched
+    cur = sched
+    excess = _excess_between_nodes(cur)
+    record.update(N=[problem.N], excess=[float(np.max(excess))])
+    for _ in range(MAX_BOUND_REFINEMENTS):
+        over = np.flatnonzero(~(excess <= tol))
+        if over.size == 0:
+            break
+        k = np.unique(np.clip(np.concatenate([over - 1, over, over + 1]), 0, cur.t.size - 2))
+        parts = (np.arange(1, BOUND_SPLIT) / BOUND_SPLIT)[None, :]
+        grid = np.unique(np.concatenate([cur.t, (cur.t[k, None] + np.diff(cur.t)[k, None] * parts).ravel()]))
+        if grid.size - 1 > MAX_REFINED_INTERVALS:
+            record["note"] = f"stopped: the next grid would have {grid.size - 1} intervals"
+            break
+        fine_problem = problem.replace(N=grid.size - 1, grid=grid)
+        fd = transcription.discretize(fine_problem)
+        s = run(fine_problem, transcription, fd, transfer_guess(cur, fd))
+        fine = s.result(cur.strategy, cur.attempts)
+        if not fine.success:
+            record["note"] = f"stopped: the solve on N = {fine_problem.N} ended {fine.status}"
+            break
+        cur = fine
+        excess = _excess_between_nodes(cur)
+        record["N"].append(fine_problem.N)
+        record["excess"].append(float(np.max(excess)))
+        if progress is not None:
+            progress(f"bounds between nodes: N = {fine_problem.N}, cost {cur.cost:.8g}, "
+                     f"largest excess {record['excess'][-1]:.1e} (scaled)")
+    if cur is sched:
+        return sched
+    record["held"] = bool(record["excess"][-1] <= tol)
+    record["cost_at_nodes_only"] = float(sched.cost)
+    cur.counters.update({k: v for k, v in sched.counters.items() if k not in cur.counters})
+    cur.counters["bounds_between_nodes"] = record
+    cur.message = (sched.message + f"; the grid refined where the path passed a state bound between the nodes "
+                   f"(N = {record['N'][0]} -> {record['N'][-1]}, largest excess {record['excess'][0]:.1e} -> "
+                   f"{record['excess'][-1]:.1e} scaled)")
+    return cur
 
 
 #: Most refinement passes of ``accuracy=`` (each bisects the intervals with most of the error).

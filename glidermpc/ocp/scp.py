@@ -83,6 +83,13 @@ class SCPSettings:
         ... and the scaled defects' infinity norm is below this.
     tol_cost : float
         ... or when the predicted merit reduction is below ``tol_cost * (1 + |merit|)``.
+    tol_stall : float
+        ... or when the cost has fallen by less than ``tol_stall * |cost|`` over the last
+        ``stall_iterations`` iterations, the defects met at every one of them: a flat valley
+        the steps still creep along (where a bound touches between two nodes, the touch
+        slides), stopped as IPOPT stops at an "acceptable" point.
+    stall_iterations : int
+        The window of that test.
     max_qp_failures : int
         Consecutive failed QPs (each retried with a smaller radius) before SOLVER_FAILED.
     second_order_correction : bool
@@ -112,6 +119,8 @@ class SCPSettings:
     tol_step: float = 1e-6       # convergence: inf-norm of the scaled step
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
     tol_cost: float = 1e-9       # convergence: predicted merit reduction relative to 1 + |merit|
+    tol_stall: float = 1e-6      # convergence: the cost's fall over stall_iterations, relative to |cost|
+    stall_iterations: int = 10   # window of the stall test [iterations]
     max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
     second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
     second_order: bool = True    # add the dynamics' curvature, weighted by the QP duals, to the QP
@@ -128,6 +137,9 @@ class SCPSettings:
             raise ValueError("SCPSettings needs 0 < rho_accept <= rho_shrink < rho_grow < 1")
         if not (0 < self.shrink < 1 < self.grow):
             raise ValueError("SCPSettings needs 0 < shrink < 1 < grow")
+        if isinstance(self.stall_iterations, bool) or not isinstance(self.stall_iterations, (int, np.integer)):
+            raise ValueError(f"SCPSettings.stall_iterations must be a whole number of iterations, "
+                             f"got {self.stall_iterations!r}")
         if not self.penalty_min <= self.penalty <= self.penalty_max:
             raise ValueError("SCPSettings needs penalty_min <= penalty <= penalty_max")
         if not self.radius_min <= self.radius0 <= self.radius_max:
@@ -581,6 +593,13 @@ class SCPSolver:
                              f"infeasible: the dynamics cannot be met within the bounds; least violation "
                              f"{worst['value']:.3g} {worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
                 return
+        if self._stalled():
+            window = self.history[-s.stall_iterations - 1:]
+            fall = (window[0].cost - window[-1].cost) / max(abs(window[-1].cost), 1e-300)
+            self._finish(Status.CONVERGED,
+                         f"converged in {self.counters.iterations} iterations (the cost fell {fall:.1e} "
+                         f"over the last {s.stall_iterations}, defect {self.defect_norm:.1e})")
+            return
         if self.radius < s.radius_min:
             self._finish(Status.SOLVER_FAILED,
                          f"no progress: the trust region collapsed to {self.radius:.1e} "
@@ -589,6 +608,15 @@ class SCPSolver:
             self._finish(Status.MAX_ITERATIONS,
                          f"stopped after {self.counters.iterations} iterations "
                          f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
+
+    def _stalled(self) -> bool:
+        """Whether the cost has fallen by less than ``tol_stall`` (relative) over the last
+        ``stall_iterations`` iterations, with the defects met at each."""
+        s = self.settings
+        window = self.history[-s.stall_iterations - 1:]
+        if len(window) <= s.stall_iterations or any(not r.defect <= s.tol_defect for r in window):
+            return False
+        return abs(window[0].cost - window[-1].cost) <= s.tol_stall * abs(window[-1].cost)
 
     def worst_violation(self) -> dict:
         """The largest remaining defect: its state, unit, time and value."""

@@ -1,7 +1,7 @@
 """The default strategy over tf: cost, time and the starts it took (issue #15).
 
     python benchmarks/bench_long_manoeuvres.py [--pump-max-ccps 40] [--tf 30 60 90 120 200 300] [--multistart]
-        [--every-start] [--rigid-body]
+        [--every-start] [--hold-bounds] [--rigid-body]
 
 The 3-state pull-up at each tf, solved by ``solve_pullup`` with its defaults after one warm-up
 solve; with ``--pump-max-ccps`` the pump rate is bounded (the shortest feasible tf with 40 cc/s
@@ -21,7 +21,7 @@ import time
 
 from glidermpc import report_problem, solve_pullup
 from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
-from glidermpc.glider.pullup import STRATEGIES, check_strategy
+from glidermpc.glider.pullup import HOLD_BOUNDS_TOLERANCE, STRATEGIES, check_strategy
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
 
@@ -37,6 +37,9 @@ def main():
     ap.add_argument("--multistart", action="store_true", help="compare each cost with multistart's")
     ap.add_argument("--every-start", action="store_true",
                     help="compare each cost with the cheapest of multistart's starts, each run alone to its end")
+    ap.add_argument("--hold-bounds", action="store_true",
+                    help="hold the state bounds between the nodes too (solve_pullup's hold_bounds=); prints the "
+                         "refined grid's size and the cost with the bounds at the nodes only")
     ap.add_argument("--rigid-body", action="store_true",
                     help="the rigid body instead (its pump freed under --pump-max-ccps); prints its peak |alpha|")
     args = ap.parse_args()
@@ -59,7 +62,7 @@ def main():
     for tf in args.tf:
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        r = solve_pullup(problem_at(tf))
+        r = solve_pullup(problem_at(tf), hold_bounds=HOLD_BOUNDS_TOLERANCE if args.hold_bounds else None)
         elapsed = time.perf_counter() - t0
         err = max(abs(v) / s for v, s in zip(r.flyout["target_error"].values(), r.model.x_scale))
         alpha = f"  peak |alpha| {math.degrees(float(abs(r.X[:, 1]).max())):.3f} deg" if args.rigid_body else ""
@@ -68,6 +71,11 @@ def main():
                            for a in r.attempts)
         print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.8g}  {elapsed:5.2f} s  load {load:.2f}  "
               f"strategy {r.strategy} ({starts})  fly-out max scaled error {err:.1e}{alpha}", flush=True)
+        held = r.counters.get("bounds_between_nodes", {})
+        if "held" in held:
+            print(f"           bounds {'held' if held['held'] else 'NOT held'} between the nodes: N {held['N']}, "
+                  f"largest excess {held['excess'][0]:.1e} -> {held['excess'][-1]:.1e} (scaled), "
+                  f"J {held['cost_at_nodes_only']:.7f} with the bounds at the nodes only", flush=True)
         if args.multistart:
             t0 = time.perf_counter()
             m = solve_pullup(problem_at(tf), strategy="multistart", fly_out=False)

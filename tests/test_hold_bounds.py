@@ -58,11 +58,15 @@ def test_a_bad_tolerance_is_refused_naming_it(value):
 
 
 def test_the_command_line_says_what_holding_the_bounds_did(capsys):
-    rc = main(["pullup", "--pump-max-ccps", "40", "--tf", "61", "--hold-bounds"])
+    rc = main(["pullup", "--pump-max-ccps", "40", "--tf", "90", "--hold-bounds"])
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if x.startswith("bounds"))
-    assert rc == 0 and "between the nodes within 0.0001 (scaled)" in line
-    assert "grid N = 100 ->" in line or "on the grid as it is" in line
+    assert rc == 0 and line.startswith("bounds      held between the nodes within 0.0001 (scaled): grid N = 100 ->")
+    assert "with the bounds at the nodes only" in line
+    # at 45 s the floor holds between the nodes of the grid as it is
+    rc = main(["pullup", "--pump-max-ccps", "40", "--tf", "45", "--hold-bounds"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "bounds      held between the nodes within 0.0001 (scaled) on the grid as it is" in out
     rc = main(["pullup", "--hold-bounds"])
     out = capsys.readouterr().out
     assert rc == 0 and "bounds      between the nodes: no state is bounded" in out
@@ -89,7 +93,7 @@ def test_a_creep_along_a_flat_valley_ends_by_the_stall_test_where_a_tighter_one_
             assert s.status.value == "converged", s.message
             runs.append(s)
         stopped, full = runs
-        if "the cost fell" in stopped.message:
+        if "the cost changed" in stopped.message:
             stalled += 1
             assert stopped.counters.iterations < full.counters.iterations
             j_stop, j_full = stopped.cost.value(stopped.z), full.cost.value(full.z)
@@ -100,7 +104,7 @@ def test_a_creep_along_a_flat_valley_ends_by_the_stall_test_where_a_tighter_one_
 def test_the_stall_window_must_be_a_whole_number():
     from glidermpc.ocp.scp import SCPSettings
 
-    with pytest.raises(ValueError, match="stall_iterations"):
+    with pytest.raises(TypeError, match="stall_iterations"):
         SCPSettings(stall_iterations=2.5)
     with pytest.raises(ValueError, match="stall_iterations"):
         SCPSettings(stall_iterations=0)

@@ -737,12 +737,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         finest solve; ``counters["refinement"]`` lists the grids. Multiple shooting only.
     hold_bounds : float or None
         Largest excess of a state bound between the nodes that the result may keep, in units
-        of each state's typical magnitude (``model.x_scale``; the default 1e-4 is 0.05 mm/s of
-        speed). The transcription holds the bounds at the nodes only; where the path passes one
+        of each state's typical magnitude (``model.x_scale``; :data:`HOLD_BOUNDS_TOLERANCE`,
+        1e-4, which ``--hold-bounds`` asks for, is 0.05 mm/s of speed). The transcription holds the bounds at the nodes only; where the path passes one
         by more (the speed floor under a bounded pump), each such interval and its neighbours
         are split in four and the problem is solved again from the last solution, up to
         :data:`MAX_BOUND_REFINEMENTS` times. ``counters["bounds_between_nodes"]`` records the
-        grids. None holds the bounds at the nodes only. Multiple shooting only (another
+        grids (with ``accuracy``, the refined grid's too). None (the default) holds the bounds
+        at the nodes only. Multiple shooting only (another
         transcription is left as it is, and says so there).
 
     Returns
@@ -764,7 +765,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if accuracy is not None:
         accuracy = real("accuracy", accuracy, 0.0, 0.1, lo_open=True, hi_open=True)
     if hold_bounds is not None:
-        hold_bounds = real("hold_bounds", hold_bounds, 0.0, 0.1, lo_open=True, unit="(scaled)")
+        hold_bounds = real("hold_bounds", hold_bounds, 0.0, 0.1, lo_open=True)
     if isinstance(solver, str) and solver not in BACKENDS:
         raise ValueError(f"solver must be one of {sorted(BACKENDS)}, got {solver!r}")
     if settings is not None and not isinstance(settings, SCPSettings):
@@ -1150,7 +1151,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if "held" in sched.counters["bounds_between_nodes"]:
             problem = sched.problem                 # the accuracy refinement starts from its grid
     if accuracy is not None and sched.success:
+        grid_held = sched.problem.N
         sched = _refine(sched, problem, transcription, run, accuracy, progress)
+        record = sched.counters.get("bounds_between_nodes", {})
+        if "held" in record and sched.problem.N != grid_held:
+            # the accuracy's grid is checked again: its refinement keeps no bound in view
+            record["N"].append(sched.problem.N)
+            record["excess"].append(float(np.max(_excess_between_nodes(sched))))
+            record["held"] = bool(record["excess"][-1] <= hold_bounds)
+            record["note"] = f"the last grid is the accuracy refinement's (N = {sched.problem.N})"
     from glidermpc.glider.refinement import discretisation_error
 
     ref = sched.counters.get("refinement")
@@ -1226,6 +1235,8 @@ def _hold_bounds(sched, problem, transcription, run, tol, progress):
     if cur is sched:
         return sched
     record["held"] = bool(record["excess"][-1] <= tol)
+    if not record["held"] and "note" not in record:
+        record["note"] = f"stopped after {MAX_BOUND_REFINEMENTS} refinements"
     record["cost_at_nodes_only"] = float(sched.cost)
     cur.counters.update({k: v for k, v in sched.counters.items() if k not in cur.counters})
     cur.counters["bounds_between_nodes"] = record

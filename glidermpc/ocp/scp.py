@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from glidermpc.checks import integer
 from glidermpc.ocp.cost import QuadraticCost
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.problem import OptimalControlProblem
@@ -41,9 +42,9 @@ ACTIVE_BOUND_CURVATURE_MAX = 1e6
 #: are settled. Before, the variable is free to cross to another bound (a terminal box on
 #: gamma(tf): held from the second iteration at 5e-3, it stayed on the steeper, dearer edge).
 HELD_BOUND_DEFECT = 1e-4
-#: A defect row whose QP multiplier is at least this fraction of its L1 weight is held by the
-#: weight [-] (at 1 its virtual control is in play): at a stationary point whose defects are not
-#: met, the weights are raised tenfold while any row is.
+#: A defect row whose multiplier is at least this fraction of the weight its QP was solved with
+#: is held by the weight [-] (at 1 its virtual control is in play): at a stationary point whose
+#: defects are not met, the weights are raised tenfold while any row is.
 SATURATED_WEIGHT = 0.75
 #: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
 #: below this [-] (see :meth:`SCPSolver._update_weights`).
@@ -69,10 +70,12 @@ class SCPSettings:
     penalty : float
         Initial weight of the L1 penalty on each scaled defect.
     penalty_dual_factor : float
-        Each defect row has its own weight (a weighted L1 merit). After each accepted step a
-        row's weight moves towards this multiple of its QP multiplier, just above what makes
-        the penalty exact: up to it at once, down to it by halves (Powell's rule). A weight
-        far above its row's multiplier makes the merit all defect, and the steps crawl.
+        Each defect row has its own weight (a weighted L1 merit). After each accepted step,
+        while the defects are being closed, every row is raised to this multiple of the
+        largest QP multiplier; once they are nearly closed, each row's weight moves towards
+        this multiple of its own multiplier, just above what makes the penalty exact: up to it
+        at once, down to it by halves (Powell's rule). A weight far above its row's multiplier
+        makes the merit all defect, and the steps crawl.
     penalty_min : float
         Least weight of a row, whatever its multiplier.
     penalty_max : float
@@ -84,12 +87,12 @@ class SCPSettings:
     tol_cost : float
         ... or when the predicted merit reduction is below ``tol_cost * (1 + |merit|)``.
     tol_stall : float
-        ... or when the cost has fallen by less than ``tol_stall * |cost|`` over the last
-        ``stall_iterations`` iterations, the defects met at every one of them: a flat valley
+        ... or when the cost has changed by less than ``tol_stall * |cost|`` over the last
+        ``stall_iterations`` accepted steps, the defects met at every one of them: a flat valley
         the steps still creep along (where a bound touches between two nodes, the touch
         slides), stopped as IPOPT stops at an "acceptable" point.
     stall_iterations : int
-        The window of that test.
+        The window of that test [accepted steps], >= 1.
     max_qp_failures : int
         Consecutive failed QPs (each retried with a smaller radius) before SOLVER_FAILED.
     second_order_correction : bool
@@ -120,13 +123,14 @@ class SCPSettings:
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
     tol_cost: float = 1e-9       # convergence: predicted merit reduction relative to 1 + |merit|
     tol_stall: float = 1e-6      # convergence: the cost's fall over stall_iterations, relative to |cost|
-    stall_iterations: int = 10   # window of the stall test [iterations]
+    stall_iterations: int = 5    # window of the stall test [accepted steps]
     max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
     second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
     second_order: bool = True    # add the dynamics' curvature, weighted by the QP duals, to the QP
     verbose: bool = False        # print the iteration table
 
     def __post_init__(self):
+        integer("SCPSettings.stall_iterations", self.stall_iterations, 1, 10 ** 6)
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("verbose", "second_order", "second_order_correction"):
@@ -137,11 +141,12 @@ class SCPSettings:
             raise ValueError("SCPSettings needs 0 < rho_accept <= rho_shrink < rho_grow < 1")
         if not (0 < self.shrink < 1 < self.grow):
             raise ValueError("SCPSettings needs 0 < shrink < 1 < grow")
-        if isinstance(self.stall_iterations, bool) or not isinstance(self.stall_iterations, (int, np.integer)):
-            raise ValueError(f"SCPSettings.stall_iterations must be a whole number of iterations, "
-                             f"got {self.stall_iterations!r}")
+        if not self.penalty_min <= self.penalty_max:
+            raise ValueError(f"SCPSettings.penalty_min must be <= penalty_max = {self.penalty_max:g}, "
+                             f"got {self.penalty_min:g}")
         if not self.penalty_min <= self.penalty <= self.penalty_max:
-            raise ValueError("SCPSettings needs penalty_min <= penalty <= penalty_max")
+            raise ValueError(f"SCPSettings.penalty must be in [penalty_min, penalty_max] = [{self.penalty_min:g}, "
+                             f"{self.penalty_max:g}], got {self.penalty:g}")
         if not self.radius_min <= self.radius0 <= self.radius_max:
             raise ValueError("SCPSettings needs radius_min <= radius0 <= radius_max")
 
@@ -390,7 +395,7 @@ class SCPSolver:
 
     def _set_weights(self, weights):
         """New L1 weights of the defect rows; the merit of the current point follows."""
-        if np.any(weights > self.qp.weights):
+        if np.max(weights, initial=0.0) > self.qp.penalty:
             self.counters.penalty_raises += 1
         self.qp.set_weights(weights)
         self.penalty = self.qp.penalty
@@ -409,6 +414,7 @@ class SCPSolver:
         """
         s = self.settings
         target = s.penalty_dual_factor * np.abs(y_defects)
+        target = np.where(np.isfinite(target), target, 0.0)     # a NaN multiplier sets no target
         w = self.qp.weights
         if self._last_virtual <= s.tol_defect and self.defect_norm <= WEIGHT_DECAY_DEFECT:
             new = np.maximum(target, 0.5 * (w + target))
@@ -510,13 +516,15 @@ class SCPSolver:
             self._held = held if held is not None and held.any() else None
             self._active = active
             self._last_virtual = float(np.abs(nu).max()) if nu.size else 0.0
+            weights_solved = self.qp.weights
             self._update_weights(sol.y[:self.qp.n_c])
             cnt.accepted += 1
         else:
             cnt.rejected += 1
         self._record(it, rho, step_norm, accepted, float(np.abs(nu).max()) if nu.size else 0.0, sol,
                      t1 - t0, t2 - t1)
-        self._check_convergence(step_norm, predicted, s.tol_cost * (1.0 + abs(self.merit)), accepted, sol)
+        self._check_convergence(step_norm, predicted, s.tol_cost * (1.0 + abs(self.merit)), accepted, sol,
+                                weights_solved if accepted else self.qp.weights)
         return self.status
 
     def _active_bounds(self, y):
@@ -560,7 +568,7 @@ class SCPSolver:
         if self.settings.verbose:
             print(format_iteration(rec))
 
-    def _check_convergence(self, step_norm, predicted, tiny, accepted, sol):
+    def _check_convergence(self, step_norm, predicted, tiny, accepted, sol, weights):
         s = self.settings
         stationary = step_norm <= s.tol_step or predicted <= tiny
         if not accepted and abs(predicted) <= tiny and self.defect_norm <= s.tol_defect:
@@ -581,12 +589,11 @@ class SCPSolver:
             # a raised penalty that no longer shrinks the violation means the defects cannot be
             # met: stop there instead of climbing to penalty_max
             shrinking = self._defect_at_raise is None or self.defect_norm < 0.9 * self._defect_at_raise
-            # a row whose multiplier is near its weight leans on its virtual control (Powell's
-            # rule leaves the others at twice theirs or more)
-            w = self.qp.weights
-            if self.penalty < s.penalty_max and np.any(y >= SATURATED_WEIGHT * w) and shrinking:
+            # a row whose multiplier is near the weight the QP was solved with leans on its
+            # virtual control
+            if self.penalty < s.penalty_max and np.any(y >= SATURATED_WEIGHT * weights) and shrinking:
                 self._defect_at_raise = self.defect_norm
-                self._set_weights(np.minimum(10.0 * w, s.penalty_max))
+                self._set_weights(np.minimum(10.0 * self.qp.weights, s.penalty_max))
             else:
                 worst = self.worst_violation()
                 self._finish(Status.INFEASIBLE,
@@ -594,11 +601,11 @@ class SCPSolver:
                              f"{worst['value']:.3g} {worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
                 return
         if self._stalled():
-            window = self.history[-s.stall_iterations - 1:]
-            fall = (window[0].cost - window[-1].cost) / max(abs(window[-1].cost), 1e-300)
+            window = self._stall_window()
+            change = (window[-1].cost - window[0].cost) / max(abs(window[-1].cost), 1e-300)
             self._finish(Status.CONVERGED,
-                         f"converged in {self.counters.iterations} iterations (the cost fell {fall:.1e} "
-                         f"over the last {s.stall_iterations}, defect {self.defect_norm:.1e})")
+                         f"converged in {self.counters.iterations} iterations (the cost changed {change:+.1e} "
+                         f"over the last {s.stall_iterations} accepted steps, defect {self.defect_norm:.1e})")
             return
         if self.radius < s.radius_min:
             self._finish(Status.SOLVER_FAILED,
@@ -609,14 +616,23 @@ class SCPSolver:
                          f"stopped after {self.counters.iterations} iterations "
                          f"(step {step_norm:.1e}, defect {self.defect_norm:.1e})")
 
+    def _stall_window(self) -> list:
+        """The records of the last ``stall_iterations`` accepted steps and of the point they
+        started from (a rejected step leaves the point, and its record, as they were)."""
+        accepted = [r for r in self.history if r.accepted]
+        return accepted[-self.settings.stall_iterations - 1:]
+
     def _stalled(self) -> bool:
-        """Whether the cost has fallen by less than ``tol_stall`` (relative) over the last
-        ``stall_iterations`` iterations, with the defects met at each."""
+        """Whether this iteration's accepted step ends ``stall_iterations`` accepted steps over
+        which the cost changed by less than ``tol_stall`` (relative), the defects met at each."""
         s = self.settings
-        window = self.history[-s.stall_iterations - 1:]
+        if not (self.history and self.history[-1].accepted):
+            return False
+        window = self._stall_window()
         if len(window) <= s.stall_iterations or any(not r.defect <= s.tol_defect for r in window):
             return False
-        return abs(window[0].cost - window[-1].cost) <= s.tol_stall * abs(window[-1].cost)
+        first, last = window[0].cost, window[-1].cost
+        return bool(np.isfinite(first) and np.isfinite(last) and abs(first - last) <= s.tol_stall * abs(last))
 
     def worst_violation(self) -> dict:
         """The largest remaining defect: its state, unit, time and value."""

@@ -455,7 +455,11 @@ class TrustRegionQP:
         weights : ndarray
             Weights of the scaled defects, shape ``(n_c,)``, > 0, in normalised cost units.
         """
-        self.weights = np.asarray(weights, dtype=float).copy()
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (self.n_c,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError(f"weights must be {self.n_c} finite numbers > 0 (one per defect row), "
+                             f"got shape {w.shape}")
+        self.weights = w.copy()
         self.penalty = float(self.weights.max(initial=0.0))
         self.q_nu[:self.n_c] = self.weights
         self.q_nu[self.n_c:] = self.weights

@@ -1192,11 +1192,18 @@ def _excess_between_nodes(result) -> np.ndarray:
         return np.max(np.maximum(over, 0.0), axis=(1, 2))
 
 
+def _solved_on_grid(grid, problem, transcription, run, last):
+    """``problem`` on the node times ``grid``, solved by ``run`` from the result ``last``."""
+    from glidermpc.glider.continuation import transfer_guess
+
+    fine_problem = problem.replace(N=grid.size - 1, grid=grid)
+    fd = transcription.discretize(fine_problem)
+    return run(fine_problem, transcription, fd, transfer_guess(last, fd)).result(last.strategy, last.attempts)
+
+
 def _hold_bounds(sched, problem, transcription, run, tol, progress):
     """Refine the grid where the path passes a state bound between the nodes by more than
     ``tol`` (scaled), and solve again from the last solution, until it does nowhere."""
-    from glidermpc.glider.continuation import transfer_guess
-
     record = {"tolerance": tol}
     sched.counters["bounds_between_nodes"] = record
     if not isinstance(transcription, MultipleShooting):
@@ -1218,10 +1225,8 @@ def _hold_bounds(sched, problem, transcription, run, tol, progress):
         if grid.size - 1 > MAX_REFINED_INTERVALS:
             record["note"] = f"stopped: the next grid would have {grid.size - 1} intervals"
             break
-        fine_problem = problem.replace(N=grid.size - 1, grid=grid)
-        fd = transcription.discretize(fine_problem)
-        s = run(fine_problem, transcription, fd, transfer_guess(cur, fd))
-        fine = s.result(cur.strategy, cur.attempts)
+        fine = _solved_on_grid(grid, problem, transcription, run, cur)
+        fine_problem = fine.problem
         if not fine.success:
             record["note"] = f"stopped: the solve on N = {fine_problem.N} ended {fine.status}"
             break
@@ -1262,7 +1267,6 @@ def _refine(sched, problem, transcription, run, tol, progress):
     The returned result is the finer of the last pair; the measured difference to the coarser
     one is kept for its error report (the finer one is at least as accurate).
     """
-    from glidermpc.glider.continuation import transfer_guess
     from glidermpc.glider.refinement import flyout_agreement, interval_errors, refine_grid
 
     history = [{"N": problem.N, "cost": float(sched.cost), "status": str(sched.status)}]
@@ -1280,10 +1284,8 @@ def _refine(sched, problem, transcription, run, tol, progress):
         if grid.size - 1 > MAX_REFINED_INTERVALS:
             stopped = f"the next grid would have {grid.size - 1} intervals, more than {MAX_REFINED_INTERVALS}"
             break
-        fine_problem = problem.replace(N=grid.size - 1, grid=grid)
-        fd = transcription.discretize(fine_problem)
-        s = run(fine_problem, transcription, fd, transfer_guess(cur, fd))
-        fine = s.result(cur.strategy, cur.attempts)
+        fine = _solved_on_grid(grid, problem, transcription, run, cur)
+        fine_problem = fine.problem
         if not fine.success:
             history.append({"N": fine_problem.N, "cost": float(fine.cost), "status": str(fine.status)})
             stopped = f"the solve on N = {fine_problem.N} ended {fine.status}"

@@ -122,7 +122,7 @@ class SCPSettings:
     tol_step: float = 1e-6       # convergence: inf-norm of the scaled step
     tol_defect: float = 1e-8     # convergence: inf-norm of the scaled defects
     tol_cost: float = 1e-9       # convergence: predicted merit reduction relative to 1 + |merit|
-    tol_stall: float = 1e-6      # convergence: the cost's fall over stall_iterations, relative to |cost|
+    tol_stall: float = 1e-6      # convergence: the cost's change over stall_iterations steps, relative to |cost|
     stall_iterations: int = 5    # window of the stall test [accepted steps]
     max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
     second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
@@ -502,6 +502,7 @@ class SCPSolver:
                     z_new, c_new, nu, rho, predicted, step_norm = trial2
                     sol = sol2
                     cnt.corrections += 1
+        weights_solved = self.qp.weights          # the step's own update may change them (below)
         self.radius, accepted = update_trust_region(rho, self.radius, s, may_grow=not self._just_rejected)
         self._just_rejected = not accepted
         if accepted:
@@ -516,7 +517,6 @@ class SCPSolver:
             self._held = held if held is not None and held.any() else None
             self._active = active
             self._last_virtual = float(np.abs(nu).max()) if nu.size else 0.0
-            weights_solved = self.qp.weights
             self._update_weights(sol.y[:self.qp.n_c])
             cnt.accepted += 1
         else:
@@ -524,7 +524,7 @@ class SCPSolver:
         self._record(it, rho, step_norm, accepted, float(np.abs(nu).max()) if nu.size else 0.0, sol,
                      t1 - t0, t2 - t1)
         self._check_convergence(step_norm, predicted, s.tol_cost * (1.0 + abs(self.merit)), accepted, sol,
-                                weights_solved if accepted else self.qp.weights)
+                                weights_solved)
         return self.status
 
     def _active_bounds(self, y):

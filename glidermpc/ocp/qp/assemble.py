@@ -197,8 +197,9 @@ class TrustRegionQP:
     cost : QuadraticCost
         The problem's cost on ``z``.
     penalty : float
-        Weight w of the L1 penalty on the scaled virtual control, in units of the normalised
-        cost (the cost divided by its largest scaled curvature, ``cost_scale``).
+        First L1 weight w of every defect row's scaled virtual control (:meth:`set_weights`
+        gives each row its own), in units of the normalised cost (the cost divided by its
+        largest scaled curvature, ``cost_scale``).
     second_order : bool
         Make room for the dynamics' curvature and the Gauss-Newton term in P's pattern (the
         SCP's ``second_order`` setting); without it P holds only the cost and the trust term.

@@ -233,8 +233,8 @@ HELD_START_MARGIN = 0.03
 #: Costs of two converged starts closer than this (relative) are the same branch.
 BRANCH_RTOL = 1e-6
 
-#: Default of ``solve_pullup(hold_bounds=)``: the largest excess of a state bound between the
-#: nodes a result may keep [scaled by the state's typical magnitude; 1e-4 of the speed's 0.5 m/s
+#: The tolerance ``--hold-bounds`` asks of ``solve_pullup(hold_bounds=)``: the largest excess of
+#: a state bound between the nodes a result may keep [scaled by the state's typical magnitude; 1e-4 of the speed's 0.5 m/s
 #: is 0.05 mm/s]. On a uniform grid of 100 intervals the speed floor under a bounded pump was
 #: passed by 2.7 mm/s at tf = 120 s and 14.7 mm/s at 300 s (intervals of 1.2 and 3 s).
 HOLD_BOUNDS_TOLERANCE = 1e-4
@@ -736,15 +736,16 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         the states agree with the next finer grid's to this tolerance. The result is the
         finest solve; ``counters["refinement"]`` lists the grids. Multiple shooting only.
     hold_bounds : float or None
-        Largest excess of a state bound between the nodes that the result may keep, in units
-        of each state's typical magnitude (``model.x_scale``; :data:`HOLD_BOUNDS_TOLERANCE`,
-        1e-4, which ``--hold-bounds`` asks for, is 0.05 mm/s of speed). The transcription holds the bounds at the nodes only; where the path passes one
-        by more (the speed floor under a bounded pump), each such interval and its neighbours
-        are split in four and the problem is solved again from the last solution, up to
-        :data:`MAX_BOUND_REFINEMENTS` times. ``counters["bounds_between_nodes"]`` records the
-        grids (with ``accuracy``, the refined grid's too). None (the default) holds the bounds
-        at the nodes only. Multiple shooting only (another
-        transcription is left as it is, and says so there).
+        Largest excess of a state bound between the nodes that the result may keep, in (0,
+        0.1], in units of each state's typical magnitude (``model.x_scale``;
+        :data:`HOLD_BOUNDS_TOLERANCE`, 1e-4, which ``--hold-bounds`` asks for, is 0.05 mm/s of
+        speed). The transcription holds the bounds at the nodes only; where the path passes
+        one by more (the speed floor under a bounded pump), each such interval and its
+        neighbours are split in four and the problem is solved again from the last solution,
+        up to :data:`MAX_BOUND_REFINEMENTS` times. ``counters["bounds_between_nodes"]`` records
+        the grids (with ``accuracy``, the refined grid's too). None (the default) holds the
+        bounds at the nodes only. Multiple shooting only (another transcription is left as it
+        is, and the record says so).
 
     Returns
     -------

@@ -43,8 +43,12 @@ CONTROL_TRUST_WEIGHT = 1e-2
 #: First weight sigma of the Gauss-Newton term sigma J'J that makes the curvature convex
 #: (normalised cost per squared scaled defect); raised tenfold until the Hessian is definite.
 GAUSS_NEWTON_WEIGHT = 10.0
-#: Largest sigma tried before the dynamics' curvature is dropped for an iteration.
-GAUSS_NEWTON_WEIGHT_MAX = 1e6
+#: Largest sigma tried before the dynamics' curvature is dropped for an iteration. The curvature
+#: scales with the defects' multipliers: on the rigid body near its shortest tf (31-33 s, the
+#: angle of attack on its 7 deg bound) they reach 2e5-2e6 and sigma needs 1e7-1e9. With 1e6 the
+#: curvature was dropped at every iteration there, the steps were first order, and 31 s ended at
+#: its iteration limit after 35 s; with 1e10 it converges (87 iterations) to IPOPT's optimum.
+GAUSS_NEWTON_WEIGHT_MAX = 1e10
 
 
 @dataclass

@@ -291,3 +291,25 @@ def test_a_slow_pump_at_long_tf_converges_within_the_stall_margin():
     assert np.abs(r.control_at(r.t)[:, 1]).max() <= bound * (1 + 1e-6)
     err = r.flyout["target_error"]
     assert max(abs(err[n]) / s for n, s in zip(r.model.state_names, r.model.x_scale)) < 1e-6
+
+
+#: The rigid body's optima near its shortest tf (|alpha| <= 7 deg), from CasADi + IPOPT on the
+#: same multiple-shooting NLP (the graded grid of 100 intervals, the same RK4 substeps, first-order
+#: hold and cost quadrature; tol 1e-10, each tf warm-started from the one above). IPOPT's
+#: shortest converged tf was 29.5 s; at 29 s it did not converge in 3000 iterations.
+RIGID_NEAR_SHORTEST_IPOPT = {31.0: 3.1992335e-3, 32.0: 1.6020608e-3, 33.0: 1.0497965e-3}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tf", sorted(RIGID_NEAR_SHORTEST_IPOPT))
+def test_near_its_shortest_tf_the_rigid_body_converges_to_ipopts_optimum(tf):
+    """With the angle of attack on its bound for most of the manoeuvre, the multipliers reach
+    2e6 and the dynamics' curvature needs a Gauss-Newton weight of 1e7-1e9 to be kept; before
+    it could rise that far, 31 s ended at its iteration limit after 35 s."""
+    r = solve_pullup(rigid_body_problem(tf=tf))
+    assert r.status == "converged", r.message
+    assert r.cost == pytest.approx(RIGID_NEAR_SHORTEST_IPOPT[tf], rel=1e-6)
+    assert np.abs(r.X[:, 1]).max() <= math.radians(7.0) + 1e-9
+    assert math.degrees(np.abs(r.X[:, 1]).max()) > 6.999          # the bound is what limits it
+    err = r.flyout["target_error"]
+    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < 1e-6

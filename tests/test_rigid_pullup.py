@@ -313,3 +313,27 @@ def test_near_its_shortest_tf_the_rigid_body_converges_to_ipopts_optimum(tf):
     assert math.degrees(np.abs(r.X[:, 1]).max()) > 6.999          # the bound is what limits it
     err = r.flyout["target_error"]
     assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < 1e-6
+
+
+@pytest.mark.slow
+def test_a_collapsed_trust_region_is_no_verdict_of_infeasibility():
+    """Without the second-order correction every step at tf = 31 s (feasible: IPOPT's optimum
+    above) is rejected by the defects' second-order error, and the radius closes. The steps are
+    then tiny because the region is, not because the point is stationary: the solver says it
+    made no progress, where it had called the request infeasible."""
+    import dataclasses
+
+    from glidermpc.glider.pullup import default_settings, guess_for_shape
+    from glidermpc.ocp.scp import SCPSolver
+    from glidermpc.ocp.shooting import MultipleShooting
+
+    problem = rigid_body_problem(tf=31.0)
+    tr = MultipleShooting()
+    disc = tr.discretize(problem)
+    settings = dataclasses.replace(default_settings(problem), second_order_correction=False)
+    s = SCPSolver(problem, guess_for_shape("straight", disc), transcription=tr, settings=settings,
+                  discretization=disc)
+    s.run()
+    assert s.status.value != "infeasible", s.message
+    if s.status.value == "solver_failed":
+        assert "trust region collapsed" in s.message

@@ -49,6 +49,12 @@ SATURATED_WEIGHT = 0.75
 #: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
 #: below this [-] (see :meth:`SCPSolver._update_weights`).
 WEIGHT_DECAY_DEFECT = 1e-3
+#: Below this trust radius [scaled] a small step or predicted reduction says only that the region
+#: has closed, not that the point is stationary: no verdict (converged, infeasible) is drawn from
+#: it, and the loop goes on to its radius limit. Without the second-order correction, the rigid
+#: body at tf = 31 s (feasible) was called infeasible at a radius of 9e-9, every step rejected
+#: by the defects' second-order error.
+STATIONARY_RADIUS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -570,8 +576,10 @@ class SCPSolver:
 
     def _check_convergence(self, step_norm, predicted, tiny, accepted, sol, weights):
         s = self.settings
-        stationary = step_norm <= s.tol_step or predicted <= tiny
-        if not accepted and abs(predicted) <= tiny and self.defect_norm <= s.tol_defect:
+        # a step the trust region has all but closed is small whatever the point is
+        open_region = self.radius >= STATIONARY_RADIUS
+        stationary = (step_norm <= s.tol_step or predicted <= tiny) and open_region
+        if not accepted and abs(predicted) <= tiny and self.defect_norm <= s.tol_defect and open_region:
             # the model predicts no decrease from the current point: it is stationary whatever
             # the trial's merit did (a rise by round-off of the penalised defects rejects it).
             # A clearly negative prediction is a QP answer worse than no step, not stationarity

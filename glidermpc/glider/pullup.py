@@ -21,7 +21,7 @@ from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
 from glidermpc.ocp.qp.registry import BACKENDS
-from glidermpc.ocp.result import BETWEEN_NODES_SUBDIVISIONS, Result
+from glidermpc.ocp.result import Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
@@ -234,8 +234,8 @@ HELD_START_MARGIN = 0.03
 BRANCH_RTOL = 1e-6
 
 #: The tolerance ``--hold-bounds`` asks of ``solve_pullup(hold_bounds=)``: the largest excess of
-#: a state bound between the nodes a result may keep [scaled by the state's typical magnitude; 1e-4 of the speed's 0.5 m/s
-#: is 0.05 mm/s]. On a uniform grid of 100 intervals the speed floor under a bounded pump was
+#: a state bound between the nodes a result may keep [scaled by the state's typical magnitude;
+#: 1e-4 of the speed's 0.5 m/s is 0.05 mm/s]. On a uniform grid of 100 intervals the speed floor under a bounded pump was
 #: passed by 2.7 mm/s at tf = 120 s and 14.7 mm/s at 300 s (intervals of 1.2 and 3 s).
 HOLD_BOUNDS_TOLERANCE = 1e-4
 
@@ -1149,8 +1149,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                           f"; kept the cheapest ({chosen.start})")
     if hold_bounds is not None and sched.success:
         sched = _hold_bounds(sched, problem, transcription, run, hold_bounds, progress)
-        if "held" in sched.counters["bounds_between_nodes"]:
-            problem = sched.problem                 # the accuracy refinement starts from its grid
+        problem = sched.problem                     # the accuracy refinement starts from its grid
     if accuracy is not None and sched.success:
         grid_held = sched.problem.N
         sched = _refine(sched, problem, transcription, run, accuracy, progress)
@@ -1181,13 +1180,9 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
 def _excess_between_nodes(result) -> np.ndarray:
     """Each interval's largest excess of a state bound between its nodes, scaled by the states'
     typical magnitudes (0 where every bound holds, NaN where the path is not finite)."""
-    sub = BETWEEN_NODES_SUBDIVISIONS
     prob = result.problem
-    frac = np.arange(1, sub) / sub
-    h = np.diff(result.t)
-    tq = (result.t[:-1, None] + h[:, None] * frac[None, :]).ravel()
+    X = result.path_between_nodes()[1]
     with np.errstate(all="ignore"):
-        X = result.state_at(tq).reshape(h.size, sub - 1, -1)
         scale = np.asarray(prob.model.x_scale, float)
         over = np.maximum(np.asarray(prob.x_lo, float) - X, X - np.asarray(prob.x_hi, float)) / scale
         return np.max(np.maximum(over, 0.0), axis=(1, 2))

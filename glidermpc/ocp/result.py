@@ -33,6 +33,14 @@ BETWEEN_NODES_SUBDIVISIONS = 20
 BETWEEN_NODES_SUBDIVISIONS_MAX = 10_000
 
 
+def _check_subdivisions(subdivisions) -> None:
+    """Refuse, in one line, a count of parts of an interval outside [2, BETWEEN_NODES_SUBDIVISIONS_MAX]."""
+    if (isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer))
+            or not 2 <= subdivisions <= BETWEEN_NODES_SUBDIVISIONS_MAX):
+        raise ValueError(f"subdivisions must be an integer in [2, {BETWEEN_NODES_SUBDIVISIONS_MAX}] (parts of "
+                         f"each interval), got {subdivisions!r}")
+
+
 def _interval_controls(result):
     """The result's control history as u(t), with ``by_interval(k)``: the hold of interval k
     alone (a two-point formula instead of an interpolation over every node)."""
@@ -339,19 +347,15 @@ class Result:
         subdivisions : int
             Parts each interval is split into; the points between them are checked.
         """
-        if (isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer))
-                or not 2 <= subdivisions <= BETWEEN_NODES_SUBDIVISIONS_MAX):
-            raise ValueError(f"subdivisions must be an integer in [2, {BETWEEN_NODES_SUBDIVISIONS_MAX}] (parts of "
-                             f"each interval), got {subdivisions!r}")
         prob = self.problem
         lo, hi = np.asarray(prob.x_lo, float), np.asarray(prob.x_hi, float)
         bounded = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
         if bounded.size == 0:
+            _check_subdivisions(subdivisions)
             return {}
-        frac = np.arange(1, subdivisions) / subdivisions
-        tq = (self.t[:-1, None] + np.diff(self.t)[:, None] * frac[None, :]).ravel()
-        with np.errstate(all="ignore"):
-            Xq = self.state_at(tq)
+        tq, Xq = self.path_between_nodes(subdivisions)
+        tq, Xq = tq.ravel(), Xq.reshape(tq.size, -1)
+
         def entry(bound, limit, k, extreme, excess):
             return {"bound": bound, "limit": float(limit), "extreme": float(extreme), "t": float(tq[k]),
                     "excess": float(excess)}
@@ -373,6 +377,28 @@ class Result:
                 found.append(entry("upper", hi[i], k, x[k], x[k] - hi[i]))
             out[name] = max(found, key=lambda e: e["excess"])    # the lower one on a tie
         return out
+
+    def path_between_nodes(self, subdivisions: int = BETWEEN_NODES_SUBDIVISIONS):
+        """The times strictly inside each interval where the path is checked, and the states
+        there (:meth:`state_at`), interval by interval.
+
+        Parameters
+        ----------
+        subdivisions : int
+            Parts each interval is split into, in [2, :data:`BETWEEN_NODES_SUBDIVISIONS_MAX`];
+            the ``subdivisions - 1`` points between them are returned.
+
+        Returns
+        -------
+        tuple
+            ``(t, X)``: shapes ``(N, subdivisions - 1)`` and ``(N, subdivisions - 1, n_x)``.
+        """
+        _check_subdivisions(subdivisions)
+        frac = np.arange(1, subdivisions) / subdivisions
+        tq = self.t[:-1, None] + np.diff(self.t)[:, None] * frac[None, :]
+        with np.errstate(all="ignore"):
+            Xq = self.state_at(tq.ravel())
+        return tq, Xq.reshape(tq.shape + (-1,))
 
     def _seed(self, flyer):
         """The fly-out's first guess at the nodes: the transcription's states, and the appended

@@ -114,7 +114,8 @@ WORK_MIN_INTERVAL = 1.0
 PUMP_ARC_TIMINGS = 9
 
 #: Iterations of each timing's coarse-grid solve in ``pump-arcs`` and ``pump-timing`` [-]: it
-#: only makes a guess (a slow pump's timings at 213 s crawl on past 100).
+#: only makes a guess (a slow pump's timings at 213 s crawled past 100 under a single L1 weight;
+#: with weights by row they take 34-42).
 PUMP_ARC_ITERATIONS = 100
 
 #: The ``pump-timing`` start poses the pull-up proper over the rate-limit time plus this [s]

@@ -21,6 +21,7 @@ import time
 
 from glidermpc import report_problem, solve_pullup
 from glidermpc.commands._args import PUMP_RANGE_CCPS, _tf_type, number
+from glidermpc.commands.pullup import _print_bounds_held
 from glidermpc.glider.pullup import HOLD_BOUNDS_TOLERANCE, STRATEGIES, check_strategy
 from glidermpc.glider.units import U_from_pump_rate_ccps
 
@@ -71,11 +72,8 @@ def main():
                            for a in r.attempts)
         print(f"tf {tf:6.2f} s  {r.status}  J {r.cost:.8g}  {elapsed:5.2f} s  load {load:.2f}  "
               f"strategy {r.strategy} ({starts})  fly-out max scaled error {err:.1e}{alpha}", flush=True)
-        held = r.counters.get("bounds_between_nodes", {})
-        if "held" in held:
-            print(f"           bounds {'held' if held['held'] else 'NOT held'} between the nodes: N {held['N']}, "
-                  f"largest excess {held['excess'][0]:.1e} -> {held['excess'][-1]:.1e} (scaled), "
-                  f"J {held['cost_at_nodes_only']:.7f} with the bounds at the nodes only", flush=True)
+        if "bounds_between_nodes" in r.counters:
+            _print_bounds_held(r)          # the command line's own line
         if args.multistart:
             t0 = time.perf_counter()
             m = solve_pullup(problem_at(tf), strategy="multistart", fly_out=False)

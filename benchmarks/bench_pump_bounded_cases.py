@@ -58,7 +58,8 @@ def run_in(root):
     done = subprocess.run([sys.executable, "-c", WORKER, json.dumps(CASES)], env=env, cwd=root,
                           capture_output=True, text=True)
     if done.returncode != 0:
-        sys.exit(f"bench_pump_bounded_cases: the run in {root} failed: {done.stderr.strip().splitlines()[-1]}")
+        last = (done.stderr.strip().splitlines() or [f"exit {done.returncode}"])[-1]
+        sys.exit(f"bench_pump_bounded_cases: the run in {root} failed: {last}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 

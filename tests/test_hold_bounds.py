@@ -108,3 +108,6 @@ def test_the_stall_window_must_be_a_whole_number():
         SCPSettings(stall_iterations=2.5)
     with pytest.raises(ValueError, match="stall_iterations"):
         SCPSettings(stall_iterations=0)
+    for bad in (0.0, -1e-6, float("nan"), 1.0, 1e300):
+        with pytest.raises(ValueError, match="tol_stall"):
+            SCPSettings(tol_stall=bad)

@@ -147,6 +147,9 @@ class SCPSettings:
             raise ValueError("SCPSettings needs 0 < rho_accept <= rho_shrink < rho_grow < 1")
         if not (0 < self.shrink < 1 < self.grow):
             raise ValueError("SCPSettings needs 0 < shrink < 1 < grow")
+        if not self.tol_stall < 1.0:
+            raise ValueError(f"SCPSettings.tol_stall must be in (0, 1) (a relative change of the cost), "
+                             f"got {self.tol_stall:g}")
         if not self.penalty_min <= self.penalty_max:
             raise ValueError(f"SCPSettings.penalty_min must be <= penalty_max = {self.penalty_max:g}, "
                              f"got {self.penalty_min:g}")

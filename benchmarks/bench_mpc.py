@@ -41,6 +41,7 @@ import time
 
 import numpy as np
 
+from casadi_models import check_dynamics, rigid_body_dynamics
 from glidermpc.ocp.integrate import rk4_interval
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.mpc import MPC, MPCSettings
@@ -148,43 +149,6 @@ def closed_loop(problem, schedule, settings, steps, followers=(), seed=1, profil
 
 
 # -- the peer ----------------------------------------------------------------------------------
-def casadi_dynamics(params):
-    """docs/model.md's rigid-body equations as a CasADi function f(x, u) (SX)."""
-    import casadi as ca
-
-    p = params
-    x = ca.SX.sym("x", 6)
-    u = ca.SX.sym("u", 2)
-    V, a, th, q, W, Xcm = (x[i] for i in range(6))
-    mu, mw = p.mu, p.mw
-    qS = 0.5 * p.rho * p.S * V ** 2
-    CL = p.CLa * a
-    L = CL * qS
-    D = (p.CD0 + p.K * CL ** 2) * qS
-    sa, cs, st, ct = ca.sin(a), ca.cos(a), ca.sin(th), ca.cos(th)
-    Ma = p.CMa * qS * p.c
-    Mq = p.CMq * qS * p.c if p.pitch_damping == "printed" else p.CMq * qS * p.c * p.c / (2.0 * V)
-    dV = (V * q * sa * cs * (mu / mw - mw / mu) - W / mu * cs * st + W / mw * sa * ct
-          - D * (cs ** 2 / mu + sa ** 2 / mw) + L * sa * cs * (1 / mu - 1 / mw))
-    da = (q * (mw / mu * sa ** 2 + mu / mw * cs ** 2) + W / V * (sa * st / mu + cs * ct / mw)
-          + D / V * sa * cs * (1 / mu - 1 / mw) - L / V * (sa ** 2 / mu + cs ** 2 / mw))
-    dq = ((mw - mu) * V ** 2 * sa * cs + Ma * a + Mq * q - p.m * p.g * (Xcm * ct + p.Zcm * st)) / p.Iyy
-    return ca.Function("f", [x, u], [ca.vertcat(dV, da, q, dq, u[1], u[0])])
-
-
-def check_dynamics(f, model, n=20, seed=0):
-    """Largest |f_casadi - RigidBodyModel.f| over random points (states and controls spread
-    over and beyond the pull-up's range)."""
-    rng = np.random.default_rng(seed)
-    lo = np.array([0.1, -0.3, -0.8, -0.1, -8.0, -0.02])
-    hi = np.array([1.2, 0.3, 0.8, 0.1, 8.0, 0.02])
-    X = lo + (hi - lo) * rng.random((n, 6))
-    U = (rng.random((n, 2)) - 0.5) * np.array([2e-3, 1.0])
-    ref = model.f(X, U)
-    got = np.array([np.asarray(f(X[i], U[i])).ravel() for i in range(n)])
-    return float(np.abs(got - ref).max()), float(np.abs(ref).max())
-
-
 class IpoptPeer:
     """The MPC's track horizon problem as one NLP, solved by IPOPT warm-started step to step.
 
@@ -195,7 +159,8 @@ class IpoptPeer:
     schedule : Result
         The tracked schedule.
     settings : MPCSettings
-        Horizon, cycle, interval, weights and RK4 substep.
+        Horizon, cycle, interval, weights and RK4 substep, each given (an MPC's as resolved:
+        :func:`resolved_settings`).
     """
 
     def __init__(self, problem, schedule, settings):
@@ -215,7 +180,7 @@ class IpoptPeer:
         w[1:] += h / 2
         self.h, self.w, self.Q, self.R = h, w, Q, R
         self._check_quadrature(problem, model)
-        f = casadi_dynamics(model.params)
+        f = rigid_body_dynamics(model.params)
         self.f = f
         # one interval: ns RK4 steps on the scaled state with the control held
         xs, us, hh = ca.SX.sym("xs", nx), ca.SX.sym("us", nu), ca.SX.sym("h")
@@ -260,7 +225,7 @@ class IpoptPeer:
                                      xf_tol=np.inf, N=self.H, grid=self.grid)
         disc = MultipleShooting("zoh", max_substep=self.settings.max_substep).discretize(prob)
         same = (disc.substeps == self.ns and np.allclose(disc.state_weights, self.w, rtol=1e-14)
-                and np.allclose(disc.control_mass.diagonal(), self.h, rtol=1e-14))
+                and np.allclose(disc.control_mass.to_scipy().diagonal(), self.h, rtol=1e-14))
         if not same:
             raise RuntimeError("the peer's quadrature or substeps differ from MultipleShooting('zoh')")
 
@@ -326,6 +291,12 @@ def plan_difference(model, plans_a, plans_b):
     return dx, du, (np.median(du0, axis=0), du0.max(axis=0))
 
 
+def resolved_settings(mpc):
+    """``mpc``'s settings with the defaults it chose (weights, RK4 substep) written in."""
+    return mpc.settings.replace(q_track=tuple(mpc._q_track), r_track=tuple(mpc._r_track),
+                                max_substep=mpc.max_substep)
+
+
 def bench_horizon(problem, schedule, H, steps, peer=True):
     """All runs at one horizon, interleaved step by step; returns a dict of figures."""
     model = problem.model
@@ -333,7 +304,7 @@ def bench_horizon(problem, schedule, H, steps, peer=True):
     conv = Follower(MPC(problem, schedule, rti_settings.replace(iterations=None)))
     followers = [conv]
     if peer:
-        ipopt = IpoptPeer(problem, schedule, rti_settings)
+        ipopt = IpoptPeer(problem, schedule, resolved_settings(conv.mpc))
         followers.append(ipopt)
     rti, rti_plans, others, cpu = closed_loop(problem, schedule, rti_settings, steps, followers)
     cpu_ms = np.median(cpu[1:], axis=0) * 1e3
@@ -399,7 +370,7 @@ def main(steps=20, horizons=(20, 40, 80), profile_horizon=None):
           f"{ESTIMATE_ERROR:g} x_scale; the first step (set-up) left out of the times")
     try:
         import casadi
-        f = casadi_dynamics(model.params)
+        f = rigid_body_dynamics(model.params)
         err, mag = check_dynamics(f, model)
         print(f"CasADi {casadi.__version__}: f vs RigidBodyModel.f at 20 random points: max |diff| {err:.1e} "
               f"(|f| up to {mag:.2g}) -> {'ok' if err <= 1e-10 else 'MISMATCH'}")

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from casadi_models import check_dynamics, dynamics_for
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.guesses import dive_then_climb_guess
 from glidermpc.glider.pullup import report_problem, solve_pullup
@@ -24,22 +25,23 @@ def casadi_peer(problem, disc, guess, ipopt_options=None):
     """The problem's multiple-shooting NLP in CasADi, solved by IPOPT: ``(build seconds, run)``.
 
     ``run()`` solves from ``guess`` and returns ``(seconds, cost, iterations, X)``. The state and
-    control bounds are the problem's own (the first and last nodes fixed); ``ipopt_options``
-    are added to IPOPT's (``{"bound_push": ...}``).
+    control bounds are the problem's own (the first and last nodes fixed, a held control pinned);
+    ``ipopt_options`` are added to IPOPT's (``{"bound_push": ...}``). Either glider model
+    (:mod:`casadi_models`, checked against the model's own f), first-order hold.
     """
     import casadi as ca
 
-    p = problem.model.params
-    k = 0.5 * p.rho * p.S / p.m
-    x = ca.SX.sym("x", 3)
-    u = ca.SX.sym("u", 2)
-    CL = p.CLa * u[0]
-    f = ca.Function("f", [x, u], [ca.vertcat(-x[2] * ca.sin(x[1]) - (p.CD0 + p.K * CL ** 2) * k * x[0] ** 2,
-                                             (CL * k * x[0] ** 2 - x[2] * ca.cos(x[1])) / x[0], u[1])])
+    model = problem.model
+    f = dynamics_for(model)
+    err, mag = check_dynamics(f, model)
+    if err > 1e-10 * max(1.0, mag):
+        raise RuntimeError(f"the CasADi model differs from {type(model).__name__}.f by {err:.1e}")
+    nx, nu = model.n_x, model.n_u
     N, h = problem.N, disc.h
     substeps = np.broadcast_to(disc.substeps, (N,))
-    X = ca.MX.sym("X", 3, N + 1)
-    U = ca.MX.sym("U", 2, N + 1)
+    X = ca.MX.sym("X", nx, N + 1)
+    U = ca.MX.sym("U", nu, N + 1)
+    u_nom = np.broadcast_to(problem.u_nom, (nu,))
     g, J = [X[:, 0] - problem.x0, X[:, N] - problem.xf], 0
     for i in range(N):
         xx, ns = X[:, i], int(substeps[i])
@@ -49,13 +51,16 @@ def casadi_peer(problem, disc, guess, ipopt_options=None):
             k1 = f(xx, ui[0]); k2 = f(xx + dt / 2 * k1, ui[1]); k3 = f(xx + dt / 2 * k2, ui[1]); k4 = f(xx + dt * k3, ui[2])
             xx = xx + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         g.append(xx - X[:, i + 1])
-        for j in range(2):
-            a, b = U[j, i], U[j, i + 1]
+        for j in range(nu):
+            a, b = U[j, i] - u_nom[j], U[j, i + 1] - u_nom[j]
             J += 0.5 * problem.R[j] * h[i] * (a * a + a * b + b * b) / 3
     z = ca.vertcat(ca.vec(X), ca.vec(U))
     finite = lambda v: np.clip(np.asarray(v, float), -1e20, 1e20)  # noqa: E731
     lbx = np.concatenate([np.tile(finite(problem.x_lo), N + 1), np.tile(finite(problem.u_lo), N + 1)])
     ubx = np.concatenate([np.tile(finite(problem.x_hi), N + 1), np.tile(finite(problem.u_hi), N + 1)])
+    for j, value in problem.fixed_controls.items():      # a held control: its nodes pinned
+        k = nx * (N + 1) + np.arange(N + 1) * nu + j
+        lbx[k] = ubx[k] = np.broadcast_to(value, (N + 1,))
     options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"}
     options.update({f"ipopt.{key}": value for key, value in (ipopt_options or {}).items()})
     t0 = time.perf_counter()
@@ -67,7 +72,7 @@ def casadi_peer(problem, disc, guess, ipopt_options=None):
         t = time.perf_counter()
         r = solver(x0=z0, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
         sol = np.asarray(r["x"]).ravel()
-        return time.perf_counter() - t, float(r["f"]), solver.stats()["iter_count"], sol[:3 * (N + 1)].reshape(N + 1, 3)
+        return time.perf_counter() - t, float(r["f"]), solver.stats()["iter_count"], sol[:nx * (N + 1)].reshape(N + 1, nx)
 
     return build, run
 

@@ -57,7 +57,7 @@ def main():
                 f"{lowest_speed_time(r.t, r.X):.1f} s")
         for name, options in (("warm", WARM), ("cold", COLD)):
             _, run = casadi_peer(problem, r.disc, (r.X, r.U), options)
-            seconds, cost, iterations, X = run()
+            seconds, cost, iterations, X = run()[:4]
             line += (f"; IPOPT {name} {cost:.7f} (ratio {cost / r.cost:.7f}, {iterations} iterations, lowest speed at "
                      f"{lowest_speed_time(r.t, X):.1f} s)")
         print(line + f"; load {os.getloadavg()[0]:.2f}", flush=True)

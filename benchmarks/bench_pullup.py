@@ -12,6 +12,7 @@ default tolerance from the same initial guess. Both must reach the same optimum 
 import argparse
 import statistics
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,10 +22,22 @@ from glidermpc.glider.guesses import dive_then_climb_guess
 from glidermpc.glider.pullup import report_problem, solve_pullup
 
 
+class PeerRun(NamedTuple):
+    """One IPOPT solve of :func:`casadi_peer`: wall time [s], cost (the free controls' part, as
+    ``Result.cost``), iterations, states and controls at the nodes, and IPOPT's return status."""
+
+    seconds: float
+    cost: float
+    iterations: int
+    X: np.ndarray
+    U: np.ndarray
+    status: str
+
+
 def casadi_peer(problem, disc, guess, ipopt_options=None):
     """The problem's multiple-shooting NLP in CasADi, solved by IPOPT: ``(build seconds, run)``.
 
-    ``run()`` solves from ``guess`` and returns ``(seconds, cost, iterations, X)``. The state and
+    ``run()`` solves from ``guess`` and returns a :class:`PeerRun`. The state and
     control bounds are the problem's own (the first and last nodes fixed, a held control pinned);
     ``ipopt_options`` are added to IPOPT's (``{"bound_push": ...}``). Either glider model
     (:mod:`casadi_models`, checked against the model's own f), first-order hold.
@@ -51,7 +64,7 @@ def casadi_peer(problem, disc, guess, ipopt_options=None):
             k1 = f(xx, ui[0]); k2 = f(xx + dt / 2 * k1, ui[1]); k3 = f(xx + dt / 2 * k2, ui[1]); k4 = f(xx + dt * k3, ui[2])
             xx = xx + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         g.append(xx - X[:, i + 1])
-        for j in range(nu):
+        for j in (j for j in range(nu) if j not in problem.fixed_controls):   # a held control's cost is fixed
             a, b = U[j, i] - u_nom[j], U[j, i + 1] - u_nom[j]
             J += 0.5 * problem.R[j] * h[i] * (a * a + a * b + b * b) / 3
     z = ca.vertcat(ca.vec(X), ca.vec(U))
@@ -72,7 +85,10 @@ def casadi_peer(problem, disc, guess, ipopt_options=None):
         t = time.perf_counter()
         r = solver(x0=z0, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
         sol = np.asarray(r["x"]).ravel()
-        return time.perf_counter() - t, float(r["f"]), solver.stats()["iter_count"], sol[:nx * (N + 1)].reshape(N + 1, nx)
+        stats = solver.stats()
+        return PeerRun(time.perf_counter() - t, float(r["f"]), stats["iter_count"],
+                       sol[:nx * (N + 1)].reshape(N + 1, nx), sol[nx * (N + 1):].reshape(N + 1, nu),
+                       stats["return_status"])
 
     return build, run
 

@@ -295,24 +295,29 @@ def test_a_slow_pump_at_long_tf_converges_within_the_stall_margin():
 
 #: The rigid body's optima near its shortest tf (|alpha| <= 7 deg), from CasADi + IPOPT on the
 #: same multiple-shooting NLP (the graded grid of 100 intervals, the same RK4 substeps, first-order
-#: hold and cost quadrature; tol 1e-10, each tf warm-started from the one above). IPOPT's
-#: shortest converged tf was 29.5 s; at 29 s it did not converge in 3000 iterations.
-RIGID_NEAR_SHORTEST_IPOPT = {31.0: 3.1992335e-3, 32.0: 1.6020608e-3, 33.0: 1.0497965e-3}
+#: hold and cost quadrature; tol 1e-10, the bounds not relaxed), walking tf down from the straight
+#: line at 33 s, each tf started from the optimum before: ``python
+#: benchmarks/bench_rigid_shortest.py``. The cost rises 200-fold from 33 s to 29 s.
+RIGID_NEAR_SHORTEST_IPOPT = {33.0: 1.04979649e-3, 32.0: 1.60206081e-3, 31.0: 3.19923376e-3,
+                             30.0: 1.23702275e-2, 29.5: 3.86841675e-2, 29.25: 8.24352270e-2}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("tf", sorted(RIGID_NEAR_SHORTEST_IPOPT))
 def test_near_its_shortest_tf_the_rigid_body_converges_to_ipopts_optimum(tf):
     """With the angle of attack on its bound for most of the manoeuvre, the multipliers reach
-    2e6 and the dynamics' curvature needs a Gauss-Newton weight of 1e7-1e9 to be kept; before
-    it could rise that far, 31 s ended at its iteration limit after 35 s."""
+    2e6-1e8 and the dynamics' curvature needs a Gauss-Newton weight of 1e7-1e9 to be kept. The
+    straight start's iterations climb past any budget towards the shortest tf (114 at 30 s,
+    more than 250 at 29.5 s): the default walks tf down from 40 s instead."""
     r = solve_pullup(rigid_body_problem(tf=tf))
     assert r.status == "converged", r.message
     assert r.cost == pytest.approx(RIGID_NEAR_SHORTEST_IPOPT[tf], rel=1e-6)
     assert np.abs(r.X[:, 1]).max() <= math.radians(7.0) + 1e-9
     assert math.degrees(np.abs(r.X[:, 1]).max()) > 6.999          # the bound is what limits it
+    # flown again by the adaptive integrator it ends on the climb; the RK4 substep's error grows
+    # as the manoeuvre sharpens (scaled: 1.3e-6 at 29.5 s, 3.2e-6 at 29.25 s)
     err = r.flyout["target_error"]
-    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < 1e-6
+    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < (1e-6 if tf >= 30.0 else 1e-5)
 
 
 @pytest.mark.slow
@@ -337,3 +342,36 @@ def test_a_collapsed_trust_region_is_no_verdict_of_infeasibility():
     assert s.status.value != "infeasible", s.message
     if s.status.value == "solver_failed":
         assert "trust region collapsed" in s.message
+
+
+@pytest.mark.slow
+def test_below_its_short_tf_the_rigid_body_walks_down_from_the_short_anchor():
+    """The record of the walk: the anchor, tf falling at every converged step down to the
+    target, and the target solved again on the problem's own integration."""
+    from glidermpc.glider.pullup import SHORT_ANCHOR_TF
+
+    r = solve_pullup(rigid_body_problem(tf=31.0), fly_out=False)
+    assert r.status == "converged" and r.strategy == "continuation"
+    steps = [s for s in r.attempts[0].steps if s["status"] == "converged"]
+    tfs = [s["tf"] for s in steps]
+    assert tfs[0] == SHORT_ANCHOR_TF["RigidBodyModel"]
+    assert all(later < earlier for earlier, later in zip(tfs[:-2], tfs[1:-1]))
+    assert tfs[-2] == tfs[-1] == 31.0
+    assert steps[-1]["cost"] == pytest.approx(r.cost, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_the_secant_through_two_optima_predicts_the_next_better_than_the_stretch():
+    """A first-order predictor: from the optima at 33 and 32 s, the guess at 31 s lies nearer
+    the optimum there than the 32 s optimum stretched (its largest defect is no smaller: the
+    end node is pinned to the climb, and the fast pitch mode magnifies any state error)."""
+    from glidermpc.glider.continuation import secant_guess, transfer_guess
+
+    r33, r32, r31 = (solve_pullup(rigid_body_problem(tf=tf), fly_out=False) for tf in (33.0, 32.0, 31.0))
+    disc, scale = r31.disc, r31.model.x_scale
+
+    def distance(guess):
+        return float(np.abs((guess[0] - r31.X) / scale).max())
+
+    secant, stretch = secant_guess(r33, r32, disc), transfer_guess(r32, disc)
+    assert distance(secant) < 0.6 * distance(stretch)

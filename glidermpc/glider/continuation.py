@@ -28,8 +28,8 @@ from glidermpc.glider.models import PointMassModel, RigidBodyModel
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.status import Status
 
-__all__ = ["rate_indices", "transfer_guess", "problem_at_tf", "tf_path", "continue_in_tf",
-           "CONTINUATION_DEFAULTS"]
+__all__ = ["rate_indices", "transfer_guess", "secant_guess", "problem_at_tf", "problem_on_own_grid", "tf_path",
+           "continue_in_tf", "CONTINUATION_DEFAULTS", "DESCENT_DEFAULTS"]
 
 #: Continuation settings: largest tf ratio of one step, intervals and RK4 substep [s] of the
 #: intermediate steps (by model class name), and the iteration budget of each step (unbounded,
@@ -40,6 +40,27 @@ __all__ = ["rate_indices", "transfer_guess", "problem_at_tf", "tf_path", "contin
 CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}, "N": 50,
                          "max_substep": {"PointMassModel": 2.0, "RigidBodyModel": 0.25},
                          "max_iterations": 100, "coarse_last": False}
+
+#: The walk down towards a model's shortest tf, by model class name (a model without an entry
+#: walks down as it walks up). Near the shortest tf the optimum changes fast with tf (the rigid
+#: body's cost rises from 1.05e-3 at 33 s to 1.24e-2 at 30 s and, by IPOPT, 2.1e-1 at 29 s; its
+#: multipliers as fast), so each step is sized by how the last one went, starts from the secant through
+#: the last two solutions, and starts its L1 weights at a multiple of the last solution's:
+#:
+#: * ``first``: the first step, as a fraction of tf [-]; ``largest``: the longest [-];
+#: * ``least``: the smallest step tried after failures, a fraction of tf [-];
+#: * ``quick`` / ``slow``: a step converged within ``quick`` iterations lengthens the next by
+#:   ``grow``, one beyond ``slow`` halves it; a failed step is retried at half the length;
+#: * ``rise``: the next step is no longer than the cost's last rate of rise (per second of tf,
+#:   on a log scale) predicts for a rise by this factor [-]: with iterations alone, 33.2 ->
+#:   30.2 s followed a 7-iteration step, and took 55;
+#: * ``carry``: the next step's initial L1 weight over the last step's largest [-]. From the
+#:   engine's default weight (1e4) the first step trades the defects for cost, lands far from
+#:   the start and crawls back: 31 -> 30 s took 106 iterations, 60 with the weights carried,
+#:   38 with the secant as well; at 3 times the last weights the multipliers' rise (8 times
+#:   over 31 -> 30 s) is met within a step or two.
+DESCENT_DEFAULTS = {"RigidBodyModel": {"first": 0.08, "largest": 0.5, "least": 0.002, "quick": 12, "slow": 30,
+                                       "grow": 1.5, "rise": 1.5, "carry": 3.0}}
 
 
 def rate_indices(model):
@@ -185,6 +206,34 @@ def transfer_guess(result, disc, window=None):
     return X, U
 
 
+def secant_guess(previous, current, disc):
+    """The guess at ``disc``'s tf on the secant through two solutions at other final times.
+
+    Both are moved onto ``disc`` (:func:`transfer_guess`), and the guess goes on from
+    ``current`` by the change between them, scaled by the ratio of the tf steps: a first-order
+    predictor, where the stretch alone is of order zero.
+
+    Parameters
+    ----------
+    previous, current : Result
+        Solutions of the same model at two different final times (any grids).
+    disc : Discretization
+        The target discretisation (its problem's fixed controls and end states are imposed).
+    """
+    tf_a, tf_b, tf = float(previous.problem.tf), float(current.problem.tf), float(disc.problem.tf)
+    if tf_a == tf_b:
+        raise ValueError(f"secant_guess needs solutions at two different final times, got both at {tf_b:g} s")
+    Xa, Ua = transfer_guess(previous, disc)
+    Xb, Ub = transfer_guess(current, disc)
+    k = (tf - tf_b) / (tf_b - tf_a)
+    X, U = Xb + k * (Xb - Xa), Ub + k * (Ub - Ua)
+    prob = disc.problem
+    X[0], X[-1] = prob.x0, prob.xf
+    for j, value in prob.fixed_controls.items():
+        U[:, j] = np.broadcast_to(value, (disc.n_unodes,))
+    return X, U
+
+
 def problem_at_tf(problem, tf, N=None):
     """``problem`` posed over another final time (and optionally another number of intervals).
 
@@ -220,6 +269,13 @@ def problem_at_tf(problem, tf, N=None):
     return problem.replace(**changes)
 
 
+def problem_on_own_grid(problem, tf):
+    """``problem`` posed over another final time on its own grid, scaled to it
+    (:func:`problem_at_tf` otherwise; the walk down of :data:`DESCENT_DEFAULTS` runs on it)."""
+    grid = np.asarray(problem.grid, float) * (float(tf) / float(problem.tf))
+    return problem_at_tf(problem, tf).replace(grid=grid)
+
+
 def tf_path(tf_from, tf_to, ratio=1.5):
     """Final times from ``tf_from`` to ``tf_to`` in equal geometric steps no larger than ``ratio``.
 
@@ -243,7 +299,7 @@ def tf_path(tf_from, tf_to, ratio=1.5):
 
 
 def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, max_substep=None,
-                   progress=None):
+                   progress=None, start_weight=None):
     """Walk a solution from its tf to ``problem.tf``; return the final solver and the steps.
 
     Parameters
@@ -253,10 +309,11 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
     start : Result
         A converged solution at another tf (any grid).
     solve_step : callable
-        ``solve_step(problem, transcription, guess_fn) -> SCPSolver`` (run) for an
-        intermediate step; ``guess_fn(disc)`` builds the guess.
+        ``solve_step(problem, transcription, guess_fn, penalty=None) -> SCPSolver`` (run) for
+        an intermediate step; ``guess_fn(disc)`` builds the guess, and ``penalty`` (the walk
+        down of :data:`DESCENT_DEFAULTS`) is the initial L1 weight.
     final_step : callable
-        ``final_step(guess_fn) -> SCPSolver`` (run) on the target problem.
+        ``final_step(guess_fn, penalty=None) -> SCPSolver`` (run) on the target problem.
     ratio : float, optional
         Largest tf ratio per step (default :data:`CONTINUATION_DEFAULTS`).
     N : int, optional
@@ -265,6 +322,8 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         RK4 substep of the intermediate steps [s].
     progress : callable, optional
         Called with a one-line message after each step.
+    start_weight : float, optional
+        The largest L1 weight of ``start``'s solve (the walk down carries it to its first step).
 
     Returns
     -------
@@ -274,6 +333,9 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
     """
     d = CONTINUATION_DEFAULTS
     kind = type(problem.model).__name__
+    if problem.tf < start.problem.tf and kind in DESCENT_DEFAULTS:
+        return _descend(problem, start, solve_step, final_step, DESCENT_DEFAULTS[kind],
+                        d["max_substep"][kind] if max_substep is None else max_substep, progress, start_weight)
     if ratio is None:
         ratio = d["ratio"][kind] if isinstance(d["ratio"], dict) else d["ratio"]
     N = d["N"] if N is None else N
@@ -289,8 +351,7 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         step_problem = problem_at_tf(problem, tf, N=N)
         solver = solve_step(step_problem, MultipleShooting(max_substep=max_substep),
                             lambda disc, cur=current: transfer_guess(cur, disc))
-        steps.append({"tf": tf, "N": N, "status": solver.status.value, "cost": float(solver.cost.value(solver.z)),
-                      "iterations": solver.counters.iterations, "time_s": time.perf_counter() - t0})
+        steps.append(_step_record(solver, tf, N, t0))
         if progress is not None:
             progress(f"continuation tf = {tf:.4g} s: {solver.status.value}, cost {steps[-1]['cost']:.6g}, "
                      f"{solver.counters.iterations} iterations")
@@ -299,10 +360,73 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         current = solver.result("continuation")
     t0 = time.perf_counter()
     solver = final_step(lambda disc, cur=current: transfer_guess(cur, disc))
-    steps.append({"tf": float(problem.tf), "N": problem.N, "status": solver.status.value,
-                  "cost": float(solver.cost.value(solver.z)), "iterations": solver.counters.iterations,
-                  "time_s": time.perf_counter() - t0})
+    steps.append(_step_record(solver, problem.tf, problem.N, t0))
     if progress is not None:
         progress(f"continuation tf = {problem.tf:.4g} s (final grid): {solver.status.value}, "
+                 f"cost {steps[-1]['cost']:.6g}, {solver.counters.iterations} iterations")
+    return solver, steps
+
+
+def _step_record(solver, tf, N, t0):
+    return {"tf": float(tf), "N": int(N), "status": solver.status.value, "cost": float(solver.cost.value(solver.z)),
+            "iterations": solver.counters.iterations, "time_s": time.perf_counter() - t0}
+
+
+def _descend(problem, start, solve_step, final_step, rule, max_substep, progress, start_weight):
+    """:func:`continue_in_tf` down towards the shortest tf, in steps sized by ``rule`` (an
+    entry of :data:`DESCENT_DEFAULTS`), on the problem's own grid scaled to each tf, down to
+    the target tf itself; then the target problem from there (the same grid, integrated as the
+    caller's transcription does). A coarser grid's shortest tf is longer (the rigid body's on
+    N = 50 about 30.4 s, where IPOPT converges on N = 100 at 29 s), so it cannot lead the way. When the
+    steps cannot reach the target tf, the target problem is solved from the last one that
+    converged."""
+    steps = []
+    previous, current = None, start
+    weight = None if start_weight is None else rule["carry"] * float(start_weight)
+    fraction = rule["first"]
+    target = float(problem.tf)
+
+    def guess_from(prev, cur):
+        def guess(disc):
+            if prev is not None and float(disc.problem.tf) != float(cur.problem.tf):
+                X, U = secant_guess(prev, cur, disc)
+                if np.all(disc.problem.model.in_domain(X)):
+                    return X, U
+            return transfer_guess(cur, disc)
+        return guess
+
+    while float(current.problem.tf) > target * (1.0 + 1e-9):
+        tf = max(target, float(current.problem.tf) * (1.0 - fraction))
+        t0 = time.perf_counter()
+        solver = solve_step(problem_on_own_grid(problem, tf), MultipleShooting(max_substep=max_substep),
+                            guess_from(previous, current), penalty=weight)
+        steps.append(_step_record(solver, tf, problem.N, t0))
+        if progress is not None:
+            progress(f"continuation tf = {tf:.5g} s: {solver.status.value}, cost {steps[-1]['cost']:.6g}, "
+                     f"{solver.counters.iterations} iterations")
+        if solver.status is not Status.CONVERGED:
+            fraction *= 0.5
+            if fraction < rule["least"]:
+                break
+            continue
+        iterations = solver.counters.iterations
+        if iterations <= rule["quick"]:
+            fraction = min(rule["largest"], fraction * rule["grow"])
+        elif iterations > rule["slow"]:
+            fraction *= 0.5
+        cost_before, cost = float(current.cost), float(solver.cost.value(solver.z))
+        if cost > cost_before > 0.0:
+            per_second = math.log(cost / cost_before) / (float(current.problem.tf) - tf)
+            fraction = min(fraction, math.log(rule["rise"]) / per_second / tf)
+        fraction = max(fraction, rule["least"])
+        previous, current = current, solver.result("continuation")
+        weight = rule["carry"] * float(np.max(solver.qp.weights))
+    if current is start:
+        return None, steps
+    t0 = time.perf_counter()
+    solver = final_step(guess_from(previous, current), penalty=weight)
+    steps.append(_step_record(solver, target, problem.N, t0))
+    if progress is not None:
+        progress(f"continuation tf = {target:.5g} s (final grid): {solver.status.value}, "
                  f"cost {steps[-1]['cost']:.6g}, {solver.counters.iterations} iterations")
     return solver, steps

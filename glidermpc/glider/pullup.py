@@ -28,7 +28,7 @@ from glidermpc.ocp.status import Status
 __all__ = ["report_problem", "solve_pullup", "check_strategy", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
            "STRATEGIES", "RIGID_STRATEGIES", "PUMP_BOUNDED_STARTS", "REPORT_BC", "RIGID_SCP_DEFAULTS",
            "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings", "HELD_START_MARGIN", "HELD_PUMP_ITERATIONS",
-           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
+           "guess_for_shape", "LONG_TF", "ANCHOR_TF", "SHORT_TF", "SHORT_ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
            "MULTISTART_TRIAL_ITERATIONS", "PULLUP_EDGES", "PullupEdges"]
 
 #: The report's boundary conditions for the point-mass pull-up (section 4.3), SI units.
@@ -196,10 +196,22 @@ ANCHOR_TF = {"PointMassModel": 40.0, "RigidBodyModel": 90.0}
 ANCHOR_RATE_FACTOR = 1.025
 
 
+#: Below this tf [s] the default strategy starts the rigid body (pump held) with continuation,
+#: walking down from :data:`SHORT_ANCHOR_TF` (by model class name). The straight start's
+#: iterations rise steeply towards the shortest tf (29 s with the stall margin: 12 at 40 s,
+#: 17 at 36 s, 41 at 34 s, 63 at 33 s, 87 at 31 s, 114 at 30 s, more than 250 at 29.5 s),
+#: past the first round's :data:`TRIAL_ITERATIONS` below 34 s.
+SHORT_TF = {"RigidBodyModel": 35.0}
+SHORT_ANCHOR_TF = {"RigidBodyModel": 40.0}
+
+
 def anchor_tf(problem) -> float:
-    """The tf [s] continuation starts from for ``problem``: :data:`ANCHOR_TF` of its model, or
-    :data:`ANCHOR_RATE_FACTOR` times its rate-limit bound when that is later."""
-    return max(ANCHOR_TF[type(problem.model).__name__], ANCHOR_RATE_FACTOR * rate_limit_time(problem))
+    """The tf [s] continuation starts from for ``problem``: :data:`ANCHOR_TF` of its model
+    (:data:`SHORT_ANCHOR_TF` below :data:`SHORT_TF`), or :data:`ANCHOR_RATE_FACTOR` times its
+    rate-limit bound when that is later."""
+    kind = type(problem.model).__name__
+    anchor = SHORT_ANCHOR_TF[kind] if problem.tf < SHORT_TF.get(kind, 0.0) else ANCHOR_TF[kind]
+    return max(anchor, ANCHOR_RATE_FACTOR * rate_limit_time(problem))
 
 #: Iterations each start of the default strategy gets in its first round [-] (a strategy of one
 #: start runs it to the end). When none converges within them, the starts go on in the same
@@ -651,7 +663,8 @@ def _start_names(problem, strategy, table):
     kind = type(problem.model).__name__
     if rigid and 1 not in problem.fixed_controls:
         names = ["point-mass", "straight", "continuation"]
-    if problem.tf > LONG_TF[kind]:
+    short = rigid and 1 in problem.fixed_controls and problem.tf < SHORT_TF.get(kind, 0.0)
+    if problem.tf > LONG_TF[kind] or short:
         names.remove("continuation")
         names.insert(0, "continuation")
     return names
@@ -813,10 +826,13 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         transcription = dataclasses.replace(transcription, max_substep=WORK_SUBSTEP)
         disc = transcription.discretize(problem)
 
-    def run(prob, tr, dsc, g, budget=None, pause=None):
-        """A solver run to the end, or (``pause``) stepped that many iterations and left running."""
+    def run(prob, tr, dsc, g, budget=None, pause=None, penalty=None):
+        """A solver run to the end, or (``pause``) stepped that many iterations and left running;
+        ``penalty``: an initial L1 weight above the settings' (continuation's walk down)."""
         st = settings if budget is None else dataclasses.replace(
             settings, max_iterations=min(settings.max_iterations, budget))
+        if penalty is not None and penalty > st.penalty:
+            st = dataclasses.replace(st, penalty=min(float(penalty), st.penalty_max))
         s = SCPSolver(prob, g, transcription=tr, solver=solver, settings=st, discretization=dsc)
         # a start's trial on the problem itself, once another has converged, may be given up
         best = min((a.cost for a in attempts if a.converged), default=None) \
@@ -838,7 +854,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if abs(math.log(problem.tf / anchor)) < 1e-9:
             raise RuntimeError("continuation needs a tf other than the anchor's")
         d = cont.CONTINUATION_DEFAULTS
-        anchor_problem = cont.problem_at_tf(problem, anchor, N=d["N"])
+        if problem.tf < anchor and kind in cont.DESCENT_DEFAULTS:
+            anchor_problem = cont.problem_on_own_grid(problem, anchor)     # as the walk down runs
+        else:
+            anchor_problem = cont.problem_at_tf(problem, anchor, N=d["N"])
         tr = MultipleShooting(max_substep=d["max_substep"][kind])
         anchor_disc = tr.discretize(anchor_problem)
         tried = []
@@ -861,9 +880,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 break
         else:
             raise RuntimeError(f"the anchor at tf = {anchor:g} s did not converge ({'; '.join(tried)})")
-        steps_run = lambda p_, tr_, g_: run(p_, tr_, tr_.discretize(p_), g_(tr_.discretize(p_)), d["max_iterations"])  # noqa: E731
-        final = lambda g_: run(problem, transcription, disc, g_(disc), budget, pause)  # noqa: E731
-        s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress)
+        def steps_run(p_, tr_, g_, penalty=None):
+            dsc = tr_.discretize(p_)
+            return run(p_, tr_, dsc, g_(dsc), d["max_iterations"], penalty=penalty)
+
+        def final(g_, penalty=None):
+            return run(problem, transcription, disc, g_(disc), budget, pause, penalty=penalty)
+
+        s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress,
+                                       start_weight=float(np.max(sa.qp.weights)))
         steps.insert(0, {"tf": anchor, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
                          "start": first, **({"tried": tried} if len(tried) > 1 else {})})

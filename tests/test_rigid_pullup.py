@@ -375,3 +375,34 @@ def test_the_secant_through_two_optima_predicts_the_next_better_than_the_stretch
 
     secant, stretch = secant_guess(r33, r32, disc), transfer_guess(r32, disc)
     assert distance(secant) < 0.6 * distance(stretch)
+
+
+#: A Slocum's battery moves the centre of mass at 0.69 mm/s (docs/sources.md). With it and the
+#: pump held, CasADi + IPOPT on the same NLP (tol 1e-10, bounds not relaxed, from the straight
+#: line) detects the pull-up infeasible at 100.5 and 101 s and solves it at 101.5 s (J =
+#: 2.01991973e-5) and 102 s (1.84581991e-5): the shortest feasible tf lies in (101, 101.5] s.
+SLOCUM_XCM_RATE = 0.69e-3
+SLOCUM_RATE_IPOPT = {101.5: 2.01991973e-5, 102.0: 1.84581991e-5}
+
+
+@pytest.mark.slow
+def test_under_a_slocum_battery_speed_the_rigid_body_is_infeasible_where_ipopt_says_so():
+    r = solve_pullup(rigid_body_problem(tf=101.0, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
+    assert r.status == "infeasible", r.message
+    assert "least violation" in r.message
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tf", sorted(SLOCUM_RATE_IPOPT))
+def test_just_above_its_shortest_tf_under_a_slocum_battery_speed_the_rigid_body_converges(tf):
+    """No dearer than IPOPT's optimum from the straight line, which its tolerance leaves 3.4e-5
+    above ours (the cost is tiny, 2e-5: started from ours at tol 1e-12 IPOPT stays within 4e-7
+    of it), with the battery on its rate limit; flown again, it ends on the climb."""
+    r = solve_pullup(rigid_body_problem(tf=tf, xcm_rate_max=SLOCUM_XCM_RATE))
+    assert r.status == "converged", r.message
+    assert SLOCUM_RATE_IPOPT[tf] * (1 - 1e-4) <= r.cost <= SLOCUM_RATE_IPOPT[tf] * (1 + 1e-6)
+    ux = np.abs(r.control_at(r.t)[:, 0])
+    assert ux.max() <= SLOCUM_XCM_RATE * (1 + 1e-6)
+    assert ux.max() >= SLOCUM_XCM_RATE * (1 - 1e-6)          # the limit is what sets the shortest tf
+    err = r.flyout["target_error"]
+    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < 1e-5

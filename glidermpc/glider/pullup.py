@@ -1148,13 +1148,15 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if not solvers:
         raise RuntimeError(f"no initial guess could be built: {[a.to_dict() for a in attempts]}")
     # the cheapest branch, from its first start in the table's order (its starts agree to
-    # BRANCH_RTOL); when none converged, the first start that ran
+    # BRANCH_RTOL); when none converged, the first start that called the problem infeasible
+    # (the verdict the run ended on), else the first that ran
     ran = [a for a in attempts if id(a) in solvers and not a.stopped_early]
     conv = [a for a in ran if a.converged]
     found = branches(attempts)
     for a in conv:
         a.branch = next(k for k, b in enumerate(found) if a.start in b["starts"])
-    chosen = next(a for a in conv if a.branch == 0) if conv else ran[0]
+    chosen = next(a for a in conv if a.branch == 0) if conv else \
+        next((a for a in ran if a.status == Status.INFEASIBLE.value), ran[0])
     for a in conv:
         if a is not chosen:                  # the kept start's is the result returned (below)
             a.result = solvers[id(a)].result(a.start)

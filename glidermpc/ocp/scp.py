@@ -49,6 +49,16 @@ SATURATED_WEIGHT = 0.75
 #: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
 #: below this [-] (see :meth:`SCPSolver._update_weights`).
 WEIGHT_DECAY_DEFECT = 1e-3
+#: A trust region that closes at ``penalty_max``, its last :data:`FLAT_PREDICTIONS` QPs
+#: predicting no decrease of the merit and the last one's virtual controls still carrying at
+#: least this fraction of the defects [-], closes on a stationary point of the violation: the
+#: request is called infeasible there. The rigid body under a Slocum's battery speed
+#: (0.69 mm/s) at tf = 100.5-101 s ended so, the virtual control equal to the defect (1.6e-3)
+#: and some 25 predictions flat, where IPOPT detects the same NLP infeasible. At 31 s without
+#: the second-order correction (feasible) the region closes on steps each predicted to help,
+#: and accepted, however little they do.
+LINEARISED_INFEASIBLE = 0.5
+FLAT_PREDICTIONS = 3
 #: Below this trust radius [scaled] a small step or predicted reduction says only that the region
 #: has closed, not that the point is stationary: no verdict (converged, infeasible) is drawn from
 #: it, and the loop goes on to its radius limit. Without the second-order correction, the rigid
@@ -374,6 +384,7 @@ class SCPSolver:
         self._held = None            # ... and the one before it too
         self._consecutive_failures = 0
         self._just_rejected = False   # the last step was rejected: the next good one does not grow the radius
+        self._flat = 0                # consecutive QPs that predicted no decrease of the merit
         self._t_start = time.perf_counter()
         # the first iteration linearises at this very point: integrate once, with sensitivities
         X, U = disc.unpack(self.z)
@@ -579,6 +590,7 @@ class SCPSolver:
 
     def _check_convergence(self, step_norm, predicted, tiny, accepted, sol, weights):
         s = self.settings
+        self._flat = self._flat + 1 if predicted <= tiny else 0
         # a step the trust region has all but closed is small whatever the point is
         open_region = self.radius >= STATIONARY_RADIUS
         stationary = (step_norm <= s.tol_step or predicted <= tiny) and open_region
@@ -619,6 +631,18 @@ class SCPSolver:
                          f"over the last {s.stall_iterations} accepted steps, defect {self.defect_norm:.1e})")
             return
         if self.radius < s.radius_min:
+            last = self.history[-1] if self.history else None
+            if (self.penalty >= s.penalty_max and self.defect_norm > s.tol_defect and last is not None
+                    and last.virtual_control >= LINEARISED_INFEASIBLE * self.defect_norm
+                    and self._flat >= FLAT_PREDICTIONS):
+                # at the largest weight the model predicts no decrease and its defects cannot
+                # be reduced: a stationary point of the violation, which no smaller step leaves
+                worst = self.worst_violation()
+                self._finish(Status.INFEASIBLE,
+                             f"infeasible (locally: at the largest penalty the linearised defects could not be "
+                             f"reduced, and the trust region closed); least violation {worst['value']:.3g} "
+                             f"{worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
+                return
             self._finish(Status.SOLVER_FAILED,
                          f"no progress: the trust region collapsed to {self.radius:.1e} "
                          f"(defect {self.defect_norm:.1e})")

@@ -363,6 +363,10 @@ def _summary_rigid(sched, ok=True):
     print(f"peak |pump| {peak_pump:.1f} cc/s   "
           f"V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded=bool(sched.problem.u_hi[1] < math.inf) or not ok)
+    peak_xcm_rate = float(abs(u[:, 0]).max()) * 1e3
+    if peak_xcm_rate > SLOCUM_XCM_RATE_MMPS * 1.001 and sched.problem.u_hi[0] == math.inf and ok:
+        print(f"note        the peak Xcm rate is beyond a Slocum battery's (about {SLOCUM_XCM_RATE_MMPS:g} mm/s): "
+              f"add --xcm-rate-max-mmps {SLOCUM_XCM_RATE_MMPS:g} to hold it to one")
     if err:
         print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"alpha {math.degrees(err['alpha']):+.2e} deg, theta {math.degrees(err['theta']):+.2e} deg, "

@@ -663,8 +663,12 @@ def _start_names(problem, strategy, table):
     kind = type(problem.model).__name__
     if rigid and 1 not in problem.fixed_controls:
         names = ["point-mass", "straight", "continuation"]
-    short = rigid and 1 in problem.fixed_controls and problem.tf < SHORT_TF.get(kind, 0.0)
-    if problem.tf > LONG_TF[kind] or short:
+    held = rigid and 1 in problem.fixed_controls
+    short = held and problem.tf < SHORT_TF.get(kind, 0.0)
+    # under a Slocum's battery speed the held pump's anchor (90 s) is infeasible (the shortest tf
+    # is 101.5 s), and the straight start converges from there to 300 s in 6-47 iterations
+    battery_bound = held and math.isfinite(problem.u_hi[0])
+    if (problem.tf > LONG_TF[kind] and not battery_bound) or short:
         names.remove("continuation")
         names.insert(0, "continuation")
     return names
@@ -869,6 +873,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             # line's constant pump (10 cc/s, 126 s: 22 iterations, 0.15 s, where the shaped
             # start took 83 to a dearer branch, 1.9 s)
             firsts = ["straight"] + [n for n in firsts if n != "straight"]
+        sa = None
         for first in firsts:
             try:
                 sa = run(anchor_problem, tr, anchor_disc, guess_for_shape(first, anchor_disc), d["max_iterations"])
@@ -876,10 +881,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
                 tried.append(f"{first}: {exc}")
                 continue
             tried.append(f"{first}: {sa.status.value}")
-            if sa.status is Status.CONVERGED:
-                break
-        else:
+            if sa.status in (Status.CONVERGED, Status.INFEASIBLE):
+                break                # (infeasible is the anchor's verdict: another start repeats it)
+        if sa is None or sa.status is not Status.CONVERGED:
             raise RuntimeError(f"the anchor at tf = {anchor:g} s did not converge ({'; '.join(tried)})")
+
         def steps_run(p_, tr_, g_, penalty=None):
             dsc = tr_.discretize(p_)
             return run(p_, tr_, dsc, g_(dsc), d["max_iterations"], penalty=penalty)

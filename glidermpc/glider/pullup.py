@@ -197,10 +197,11 @@ ANCHOR_RATE_FACTOR = 1.025
 
 
 #: Below this tf [s] the default strategy starts the rigid body (pump held) with continuation,
-#: walking down from :data:`SHORT_ANCHOR_TF` (by model class name). The straight start's
-#: iterations rise steeply towards the shortest tf (29 s with the stall margin: 12 at 40 s,
-#: 17 at 36 s, 41 at 34 s, 63 at 33 s, 87 at 31 s, 114 at 30 s, more than 250 at 29.5 s),
-#: past the first round's :data:`TRIAL_ITERATIONS` below 34 s.
+#: walking down from :data:`SHORT_ANCHOR_TF` (by model class name). With alpha on its stall
+#: margin the straight start's iterations rise steeply as tf shortens (12 at 40 s, 17 at 36 s,
+#: 41 at 34 s, 63 at 33 s, 87 at 31 s, 114 at 30 s, more than 250 at 29.5 s), past the first
+#: round's :data:`TRIAL_ITERATIONS` below 34 s; walking down, 30 s took 11 s where it had ended
+#: at its iteration limit after 98 s, and 29.25-29.75 s converge.
 SHORT_TF = {"RigidBodyModel": 35.0}
 SHORT_ANCHOR_TF = {"RigidBodyModel": 40.0}
 

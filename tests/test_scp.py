@@ -225,3 +225,28 @@ def test_a_pump_held_on_its_rate_limit_keeps_the_curvature_of_the_other_variable
     assert first_order.status == "converged" and first_order.qp.sigma == 0.0
     assert s.cost.value(s.z) <= first_order.cost.value(first_order.z) * (1 + 1e-9)
     assert s.cost.value(s.z) == pytest.approx(first_order.cost.value(first_order.z), rel=1e-6)
+
+
+def test_a_region_closing_at_a_feasible_point_the_last_step_left_unchanged_is_converged():
+    """At the report's optimum, with the step and prediction tests out of play, every step the
+    QPs propose is round-off and the radius closes: converged to the QPs' accuracy, at the
+    optimum's cost, when the last accepted step left the cost as it was (within tol_stall), and
+    no verdict but "no progress" when it must not have changed at all."""
+    from glidermpc.ocp.scp import SCPSettings, SCPSolver
+    from glidermpc.ocp.status import Status
+
+    problem = report_problem()
+    optimum = solve_pullup(problem, fly_out=False)
+    verdicts = {}
+    for tol_stall in (1e-6, 1e-300):
+        settings = SCPSettings(tol_step=1e-300, tol_cost=1e-300, tol_stall=tol_stall, radius_min=1e-2,
+                               radius0=1.0)
+        s = SCPSolver(problem, (optimum.X, optimum.U), settings=settings)
+        s.run()
+        verdicts[tol_stall] = s
+    closed = verdicts[1e-6]
+    assert closed.status is Status.CONVERGED and "QPs' accuracy" in closed.message
+    assert closed.defect_norm <= closed.settings.tol_defect
+    assert closed.cost.value(closed.z) == pytest.approx(optimum.cost, rel=1e-9)
+    assert verdicts[1e-300].status is Status.SOLVER_FAILED
+    assert "collapsed" in verdicts[1e-300].message

@@ -643,6 +643,16 @@ class SCPSolver:
                              f"reduced, and the trust region closed); least violation {worst['value']:.3g} "
                              f"{worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
                 return
+            window = self._stall_window()[-2:]
+            if (self.defect_norm <= s.tol_defect and len(window) == 2
+                    and abs(window[1].cost - window[0].cost) <= s.tol_stall * abs(window[1].cost)):
+                # feasible, and the last accepted step left the cost as it was: the steps the
+                # region rejected were the QPs' round-off, which L1 weights of 1e7-1e8 magnify
+                self._finish(Status.CONVERGED,
+                             f"converged to the QPs' accuracy in {self.counters.iterations} iterations (the trust "
+                             f"region closed at a feasible point, defect {self.defect_norm:.1e}, the cost unchanged "
+                             f"by the last accepted step)")
+                return
             self._finish(Status.SOLVER_FAILED,
                          f"no progress: the trust region collapsed to {self.radius:.1e} "
                          f"(defect {self.defect_norm:.1e})")

@@ -58,6 +58,7 @@ WEIGHT_DECAY_DEFECT = 1e-3
 #: the second-order correction (feasible) the region closes on steps each predicted to help,
 #: and accepted, however little they do.
 LINEARISED_INFEASIBLE = 0.5
+#: QPs in a row that predicted no decrease of the merit, for that verdict [-].
 FLAT_PREDICTIONS = 3
 #: Below this trust radius [scaled] a small step or predicted reduction says only that the region
 #: has closed, not that the point is stationary: no verdict (converged, infeasible) is drawn from

@@ -14,10 +14,10 @@ class Status(enum.StrEnum):
     """
 
     RUNNING = "running"              # the state machine has not finished
-    CONVERGED = "converged"          # the tolerances were met
+    CONVERGED = "converged"          # the tolerances were met (or, the message says, the QPs' accuracy)
     MAX_ITERATIONS = "max_iterations"  # stopped at the iteration limit, not converged
     INFEASIBLE = "infeasible"        # the constraints cannot be met; the least violation is reported
-    SOLVER_FAILED = "solver_failed"  # the QP solver failed, or the trust region collapsed
+    SOLVER_FAILED = "solver_failed"  # the QP solver failed, or the trust region collapsed short of a verdict
     INTERRUPTED = "interrupted"      # the user interrupted (Ctrl-C)
 
     @property

@@ -342,6 +342,8 @@ def test_a_collapsed_trust_region_is_no_verdict_of_infeasibility():
     assert s.status.value != "infeasible", s.message
     if s.status.value == "solver_failed":
         assert "trust region collapsed" in s.message
+    if s.status.value == "converged":
+        assert s.cost.value(s.z) == pytest.approx(RIGID_NEAR_SHORTEST_IPOPT[31.0], rel=1e-6)
 
 
 @pytest.mark.slow

@@ -250,3 +250,29 @@ def test_a_region_closing_at_a_feasible_point_the_last_step_left_unchanged_is_co
     assert closed.cost.value(closed.z) == pytest.approx(optimum.cost, rel=1e-9)
     assert verdicts[1e-300].status is Status.SOLVER_FAILED
     assert "collapsed" in verdicts[1e-300].message
+
+
+def test_a_region_closing_on_steps_accepted_in_a_closed_region_is_no_convergence(monkeypatch):
+    """The same test must not pass a point that is merely feasible: started from another
+    problem's optimum (R changed tenfold each way, cost 2.40 against the optimum's 0.41), with
+    each accepted step shrinking the radius, the accepted steps become tiny because the region
+    is, and the cost stops changing far from the optimum: no progress, not converged."""
+    import glidermpc.ocp.scp as scp
+    from glidermpc.ocp.scp import SCPSettings, SCPSolver
+    from glidermpc.ocp.status import Status
+
+    problem = report_problem()
+    other = solve_pullup(problem.replace(R=np.asarray(problem.R) * np.array([10.0, 0.1])), fly_out=False)
+    rule = scp.update_trust_region
+
+    def shrinking(rho, radius, s, may_grow=True):
+        new, accept = rule(rho, radius, s, may_grow)
+        return (max(0.3 * radius, 0.1 * s.radius_min), True) if accept else (new, False)
+
+    monkeypatch.setattr(scp, "update_trust_region", shrinking)
+    s = SCPSolver(problem, (other.X, other.U),
+                  settings=SCPSettings(radius0=1e-3, tol_step=1e-300, tol_cost=1e-300, stall_iterations=50))
+    s.run()
+    assert s.counters.accepted > 0 and s.defect_norm <= s.settings.tol_defect
+    assert s.cost.value(s.z) > 2.0                       # far from the optimum's 0.41
+    assert s.status is Status.SOLVER_FAILED, s.message

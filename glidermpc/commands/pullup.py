@@ -366,7 +366,8 @@ def _summary_rigid(sched, ok=True):
     peak_xcm_rate = float(abs(u[:, 0]).max()) * 1e3
     if peak_xcm_rate > SLOCUM_XCM_RATE_MMPS * 1.001 and sched.problem.u_hi[0] == math.inf and ok:
         print(f"note        the peak Xcm rate is beyond a Slocum battery's (about {SLOCUM_XCM_RATE_MMPS:g} mm/s): "
-              f"add --xcm-rate-max-mmps {SLOCUM_XCM_RATE_MMPS:g} to hold it to one")
+              f"add --xcm-rate-max-mmps {SLOCUM_XCM_RATE_MMPS:g} --pump-max-ccps {SLOCUM_PUMP_CCPS:g} --shortest-tf "
+              f"to find the shortest tf it can fly")
     if err:
         print(f"{_flyout_label(sched)} error at tf: V {err['V']:+.2e} m/s, "
               f"alpha {math.degrees(err['alpha']):+.2e} deg, theta {math.degrees(err['theta']):+.2e} deg, "

@@ -58,9 +58,17 @@ CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}
 #:   engine's default weight (1e4) the first step trades the defects for cost, lands far from
 #:   the start and crawls back: 31 -> 30 s took 106 iterations, 60 with the weights carried,
 #:   38 with the secant as well; at 3 times the last weights the multipliers' rise (8 times
-#:   over 31 -> 30 s) is met within a step or two.
+#:   over 31 -> 30 s) is met within a step or two;
+#: * ``carry_max``: the carried weight's cap, as a fraction of the settings' ``penalty_max``
+#:   [-]: a step keeps room to raise its own weights, so that its infeasibility verdicts
+#:   (drawn at ``penalty_max``) are its own, not the carry's. Lower caps cost the steps near
+#:   the shortest tf their speed: 29.25 s took 25 s at 0.5, 73 s at 0.1 and 115 s at 0.01;
+#: * ``extrapolate``: the longest secant, in steps of the last two optima's spacing [-]; beyond
+#:   it the guess is the last optimum stretched;
+#: * ``steps``: the most steps of one walk [-] (29.25 s takes 9-11).
 DESCENT_DEFAULTS = {"RigidBodyModel": {"first": 0.08, "largest": 0.5, "least": 0.002, "quick": 12, "slow": 30,
-                                       "grow": 1.5, "rise": 1.5, "carry": 3.0}}
+                                       "grow": 1.5, "rise": 1.5, "carry": 3.0, "carry_max": 0.5,
+                                       "extrapolate": 2.0, "steps": 40}}
 
 
 def rate_indices(model):
@@ -299,7 +307,7 @@ def tf_path(tf_from, tf_to, ratio=1.5):
 
 
 def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, max_substep=None,
-                   progress=None, start_weight=None):
+                   progress=None, start_weight=None, penalty_max=1e9):
     """Walk a solution from its tf to ``problem.tf``; return the final solver and the steps.
 
     Parameters
@@ -324,18 +332,25 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         Called with a one-line message after each step.
     start_weight : float, optional
         The largest L1 weight of ``start``'s solve (the walk down carries it to its first step).
+    penalty_max : float
+        The steps' ``SCPSettings.penalty_max`` (the walk down caps the carried weights below it).
+
+    A model of :data:`DESCENT_DEFAULTS` walks down in steps of its own rule, on the problem's own
+    grid: ``ratio`` and ``N`` are then not used.
 
     Returns
     -------
     tuple
-        ``(solver, steps)``; ``solver`` is None when an intermediate step failed, and ``steps``
+        ``(solver, steps)``; ``solver`` is None when an intermediate step failed (walking down:
+        when none converged), and ``steps``
         lists ``{"tf", "N", "status", "cost", "iterations", "time_s"}`` of every step.
     """
     d = CONTINUATION_DEFAULTS
     kind = type(problem.model).__name__
     if problem.tf < start.problem.tf and kind in DESCENT_DEFAULTS:
         return _descend(problem, start, solve_step, final_step, DESCENT_DEFAULTS[kind],
-                        d["max_substep"][kind] if max_substep is None else max_substep, progress, start_weight)
+                        d["max_substep"][kind] if max_substep is None else max_substep, progress, start_weight,
+                        penalty_max)
     if ratio is None:
         ratio = d["ratio"][kind] if isinstance(d["ratio"], dict) else d["ratio"]
     N = d["N"] if N is None else N
@@ -372,7 +387,7 @@ def _step_record(solver, tf, N, t0):
             "iterations": solver.counters.iterations, "time_s": time.perf_counter() - t0}
 
 
-def _descend(problem, start, solve_step, final_step, rule, max_substep, progress, start_weight):
+def _descend(problem, start, solve_step, final_step, rule, max_substep, progress, start_weight, penalty_max):
     """:func:`continue_in_tf` down towards the shortest tf, in steps sized by ``rule`` (an
     entry of :data:`DESCENT_DEFAULTS`), on the problem's own grid scaled to each tf, down to
     the target tf itself; then the target problem from there (the same grid, integrated as the
@@ -382,20 +397,26 @@ def _descend(problem, start, solve_step, final_step, rule, max_substep, progress
     converged."""
     steps = []
     previous, current = None, start
-    weight = None if start_weight is None else rule["carry"] * float(start_weight)
     fraction = rule["first"]
     target = float(problem.tf)
 
     def guess_from(prev, cur):
         def guess(disc):
-            if prev is not None and float(disc.problem.tf) != float(cur.problem.tf):
-                X, U = secant_guess(prev, cur, disc)
-                if np.all(disc.problem.model.in_domain(X)):
-                    return X, U
+            tf_b = float(cur.problem.tf)
+            if prev is not None and float(disc.problem.tf) != tf_b:
+                k = (float(disc.problem.tf) - tf_b) / (tf_b - float(prev.problem.tf))
+                if abs(k) <= rule["extrapolate"]:
+                    X, U = secant_guess(prev, cur, disc)
+                    if np.all(disc.problem.model.in_domain(X)):
+                        return X, U
             return transfer_guess(cur, disc)
         return guess
 
-    while float(current.problem.tf) > target * (1.0 + 1e-9):
+    def carried(solver_weights):
+        return min(rule["carry"] * float(np.max(solver_weights)), rule["carry_max"] * penalty_max)
+
+    weight = None if start_weight is None else carried(start_weight)
+    while float(current.problem.tf) > target * (1.0 + 1e-9) and len(steps) < rule["steps"]:
         tf = max(target, float(current.problem.tf) * (1.0 - fraction))
         t0 = time.perf_counter()
         solver = solve_step(problem_on_own_grid(problem, tf), MultipleShooting(max_substep=max_substep),
@@ -420,7 +441,7 @@ def _descend(problem, start, solve_step, final_step, rule, max_substep, progress
             fraction = min(fraction, math.log(rule["rise"]) / per_second / tf)
         fraction = max(fraction, rule["least"])
         previous, current = current, solver.result("continuation")
-        weight = rule["carry"] * float(np.max(solver.qp.weights))
+        weight = carried(solver.qp.weights)
     if current is start:
         return None, steps
     t0 = time.perf_counter()

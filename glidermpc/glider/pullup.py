@@ -208,10 +208,11 @@ SHORT_ANCHOR_TF = {"RigidBodyModel": 40.0}
 
 def anchor_tf(problem) -> float:
     """The tf [s] continuation starts from for ``problem``: :data:`ANCHOR_TF` of its model
-    (:data:`SHORT_ANCHOR_TF` below :data:`SHORT_TF`), or :data:`ANCHOR_RATE_FACTOR` times its
-    rate-limit bound when that is later."""
+    (:data:`SHORT_ANCHOR_TF` below :data:`SHORT_TF`, the pump held), or
+    :data:`ANCHOR_RATE_FACTOR` times its rate-limit bound when that is later."""
     kind = type(problem.model).__name__
-    anchor = SHORT_ANCHOR_TF[kind] if problem.tf < SHORT_TF.get(kind, 0.0) else ANCHOR_TF[kind]
+    short = 1 in problem.fixed_controls and problem.tf < SHORT_TF.get(kind, 0.0)
+    anchor = SHORT_ANCHOR_TF[kind] if short else ANCHOR_TF[kind]
     return max(anchor, ANCHOR_RATE_FACTOR * rate_limit_time(problem))
 
 #: Iterations each start of the default strategy gets in its first round [-] (a strategy of one
@@ -665,10 +666,10 @@ def _start_names(problem, strategy, table):
     if rigid and 1 not in problem.fixed_controls:
         names = ["point-mass", "straight", "continuation"]
     held = rigid and 1 in problem.fixed_controls
-    short = held and problem.tf < SHORT_TF.get(kind, 0.0)
-    # under a Slocum's battery speed the held pump's anchor (90 s) is infeasible (the shortest tf
-    # is 101.5 s), and the straight start converges from there to 300 s in 6-47 iterations
+    # under a Slocum's battery speed the held pump's anchors (40 s, 90 s) are infeasible (the
+    # shortest tf is 101.5 s), and the straight start converges from there to 300 s in 6-47 iterations
     battery_bound = held and math.isfinite(problem.u_hi[0])
+    short = held and not battery_bound and problem.tf < SHORT_TF.get(kind, 0.0)
     if (problem.tf > LONG_TF[kind] and not battery_bound) or short:
         names.remove("continuation")
         names.insert(0, "continuation")
@@ -895,12 +896,12 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             return run(problem, transcription, disc, g_(disc), budget, pause, penalty=penalty)
 
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress,
-                                       start_weight=float(np.max(sa.qp.weights)))
+                                       start_weight=float(np.max(sa.qp.weights)), penalty_max=settings.penalty_max)
         steps.insert(0, {"tf": anchor, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
                          "start": first, **({"tried": tried} if len(tried) > 1 else {})})
         if s is None:
-            raise RuntimeError(f"a continuation step failed: {steps[-1]}")
+            raise RuntimeError(f"the continuation did not reach the target tf: {steps[-1]}")
         return s, steps
 
     def fixed_pump_start(budget, pause=None, prob=None, dsc=None, tr=None):

@@ -49,10 +49,10 @@ SATURATED_WEIGHT = 0.75
 #: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
 #: below this [-] (see :meth:`SCPSolver._update_weights`).
 WEIGHT_DECAY_DEFECT = 1e-3
-#: A trust region that closes at ``penalty_max``, its last :data:`FLAT_PREDICTIONS` QPs
-#: predicting no decrease of the merit and the last one's virtual controls still carrying at
-#: least this fraction of the defects [-], closes on a stationary point of the violation: the
-#: request is called infeasible there. The rigid body under a Slocum's battery speed
+#: A trust region that closes at ``penalty_max`` (raised there by this run), its last
+#: :data:`FLAT_PREDICTIONS` QPs at that weight predicting no decrease of the merit and the last
+#: one's virtual controls still carrying at least this fraction of the defects [-], closes on a
+#: stationary point of the violation: the request is called infeasible there. The rigid body under a Slocum's battery speed
 #: (0.69 mm/s) at tf = 100.5-101 s ended so, the virtual control equal to the defect (1.6e-3)
 #: and some 25 predictions flat, where IPOPT detects the same NLP infeasible. At 31 s without
 #: the second-order correction (feasible) the region closes on steps each predicted to help,
@@ -418,6 +418,7 @@ class SCPSolver:
         """New L1 weights of the defect rows; the merit of the current point follows."""
         if np.max(weights, initial=0.0) > self.qp.penalty:
             self.counters.penalty_raises += 1
+            self._flat = 0                # the flat predictions were the lighter weights'
         self.qp.set_weights(weights)
         self.penalty = self.qp.penalty
         self.merit = self._merit(self.z, self.c)
@@ -633,7 +634,8 @@ class SCPSolver:
             return
         if self.radius < s.radius_min:
             last = self.history[-1] if self.history else None
-            if (self.penalty >= s.penalty_max and self.defect_norm > s.tol_defect and last is not None
+            if (self.penalty >= s.penalty_max and self.counters.penalty_raises > 0
+                    and self.defect_norm > s.tol_defect and last is not None
                     and last.virtual_control >= LINEARISED_INFEASIBLE * self.defect_norm
                     and self._flat >= FLAT_PREDICTIONS):
                 # at the largest weight the model predicts no decrease and its defects cannot
@@ -645,10 +647,11 @@ class SCPSolver:
                              f"{worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
                 return
             window = self._stall_window()[-2:]
-            if (self.defect_norm <= s.tol_defect and len(window) == 2
+            if (self.defect_norm <= s.tol_defect and len(window) == 2 and window[1].radius >= STATIONARY_RADIUS
                     and abs(window[1].cost - window[0].cost) <= s.tol_stall * abs(window[1].cost)):
-                # feasible, and the last accepted step left the cost as it was: the steps the
-                # region rejected were the QPs' round-off, which L1 weights of 1e7-1e8 magnify
+                # feasible, and the last accepted step, taken in an open region, left the cost as
+                # it was: the steps the region then rejected were the QPs' round-off, which L1
+                # weights of 1e7-1e8 magnify (a step accepted in a closed region proves nothing)
                 self._finish(Status.CONVERGED,
                              f"converged to the QPs' accuracy in {self.counters.iterations} iterations (the trust "
                              f"region closed at a feasible point, defect {self.defect_norm:.1e}, the cost unchanged "

@@ -392,9 +392,9 @@ def _descend(problem, start, solve_step, final_step, rule, max_substep, progress
     entry of :data:`DESCENT_DEFAULTS`), on the problem's own grid scaled to each tf, down to
     the target tf itself; then the target problem from there (the same grid, integrated as the
     caller's transcription does). A coarser grid's shortest tf is longer (the rigid body's on
-    N = 50 about 30.4 s, where IPOPT converges on N = 100 at 29 s), so it cannot lead the way. When the
-    steps cannot reach the target tf, the target problem is solved from the last one that
-    converged."""
+    N = 50 about 30.4 s, where IPOPT converges on N = 100 at 29 s), so it cannot lead the way.
+    When the steps cannot reach the target tf, the target problem is solved from the last one
+    that converged. ``penalty_max`` is the steps' settings' (the carried weights stay below it)."""
     steps = []
     previous, current = None, start
     fraction = rule["first"]

@@ -52,11 +52,11 @@ WEIGHT_DECAY_DEFECT = 1e-3
 #: A trust region that closes at ``penalty_max`` (raised there by this run), its last
 #: :data:`FLAT_PREDICTIONS` QPs at that weight predicting no decrease of the merit and the last
 #: one's virtual controls still carrying at least this fraction of the defects [-], closes on a
-#: stationary point of the violation: the request is called infeasible there. The rigid body under a Slocum's battery speed
-#: (0.69 mm/s) at tf = 100.5-101 s ended so, the virtual control equal to the defect (1.6e-3)
-#: and some 25 predictions flat, where IPOPT detects the same NLP infeasible. At 31 s without
-#: the second-order correction (feasible) the region closes on steps each predicted to help,
-#: and accepted, however little they do.
+#: stationary point of the violation: the request is called infeasible there. The rigid body
+#: under a Slocum's battery speed (0.69 mm/s) at tf = 100.5-101 s ended so, the virtual control
+#: equal to the defect (1.6e-3) and some 25 predictions flat, where IPOPT detects the same NLP
+#: infeasible. At 31 s without the second-order correction (feasible) the region closes on
+#: steps each predicted to help, and accepted, however little they do.
 LINEARISED_INFEASIBLE = 0.5
 #: QPs in a row that predicted no decrease of the merit, for that verdict [-].
 FLAT_PREDICTIONS = 3

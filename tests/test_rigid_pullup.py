@@ -381,15 +381,17 @@ def test_the_secant_through_two_optima_predicts_the_next_better_than_the_stretch
 
 #: A Slocum's battery moves the centre of mass at 0.69 mm/s (docs/sources.md). With it and the
 #: pump held, CasADi + IPOPT on the same NLP (tol 1e-10, bounds not relaxed, from the straight
-#: line) detects the pull-up infeasible at 100.5 and 101 s and solves it at 101.5 s (J =
-#: 2.01991973e-5) and 102 s (1.84581991e-5): the shortest feasible tf lies in (101, 101.5] s.
+#: line; at 30 s walking down from there) detects the pull-up infeasible at 30, 100.5 and 101 s
+#: and solves it at 101.5 s (J = 2.01991973e-5) and 102 s (1.84581991e-5): the shortest feasible
+#: tf lies in (101, 101.5] s.
 SLOCUM_XCM_RATE = 0.69e-3
 SLOCUM_RATE_IPOPT = {101.5: 2.01991973e-5, 102.0: 1.84581991e-5}
 
 
 @pytest.mark.slow
-def test_under_a_slocum_battery_speed_the_rigid_body_is_infeasible_where_ipopt_says_so():
-    r = solve_pullup(rigid_body_problem(tf=101.0, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
+@pytest.mark.parametrize("tf", [30.0, 101.0])
+def test_under_a_slocum_battery_speed_the_rigid_body_is_infeasible_where_ipopt_says_so(tf):
+    r = solve_pullup(rigid_body_problem(tf=tf, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
     assert r.status == "infeasible", r.message
     assert "least violation" in r.message
 

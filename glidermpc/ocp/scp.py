@@ -49,7 +49,7 @@ SATURATED_WEIGHT = 0.75
 #: The defects' L1 weights follow each row's own multiplier only once the scaled defects are
 #: below this [-] (see :meth:`SCPSolver._update_weights`).
 WEIGHT_DECAY_DEFECT = 1e-3
-#: A trust region that closes at ``penalty_max`` (raised there by this run), its last
+#: A trust region that closes at ``penalty_max`` (raised there by this run), with
 #: :data:`FLAT_PREDICTIONS` QPs at that weight predicting no decrease of the merit and the last
 #: one's virtual controls still carrying at least this fraction of the defects [-], closes on a
 #: stationary point of the violation: the request is called infeasible there. The rigid body
@@ -58,7 +58,9 @@ WEIGHT_DECAY_DEFECT = 1e-3
 #: infeasible. At 31 s without the second-order correction (feasible) the region closes on
 #: steps each predicted to help, and accepted, however little they do.
 LINEARISED_INFEASIBLE = 0.5
-#: QPs in a row that predicted no decrease of the merit, for that verdict [-].
+#: Rejected QPs that predicted no decrease of the merit, since the last accepted step or raise
+#: of the weights, for that verdict [-] (at 30 s under the battery bound one of the last two
+#: predicted a decrease the step did not deliver: counted in a row, the verdict was missed).
 FLAT_PREDICTIONS = 3
 #: Below this trust radius [scaled] a small step or predicted reduction says only that the region
 #: has closed, not that the point is stationary: no verdict (converged, infeasible) is drawn from
@@ -385,7 +387,7 @@ class SCPSolver:
         self._held = None            # ... and the one before it too
         self._consecutive_failures = 0
         self._just_rejected = False   # the last step was rejected: the next good one does not grow the radius
-        self._flat = 0                # consecutive QPs that predicted no decrease of the merit
+        self._flat = 0                # rejected QPs that predicted no decrease, since the last accepted step or raise
         self._t_start = time.perf_counter()
         # the first iteration linearises at this very point: integrate once, with sensitivities
         X, U = disc.unpack(self.z)
@@ -592,7 +594,10 @@ class SCPSolver:
 
     def _check_convergence(self, step_norm, predicted, tiny, accepted, sol, weights):
         s = self.settings
-        self._flat = self._flat + 1 if predicted <= tiny else 0
+        if accepted:
+            self._flat = 0
+        elif predicted <= tiny:
+            self._flat += 1
         # a step the trust region has all but closed is small whatever the point is
         open_region = self.radius >= STATIONARY_RADIUS
         stationary = (step_norm <= s.tol_step or predicted <= tiny) and open_region

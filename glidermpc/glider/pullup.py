@@ -669,8 +669,10 @@ def _start_names(problem, strategy, table):
     # under a Slocum's battery speed the held pump's anchors (40 s, 90 s) are infeasible (the
     # shortest tf is 101.5 s), and the straight start converges from there to 300 s in 6-47 iterations
     battery_bound = held and math.isfinite(problem.u_hi[0])
-    short = held and not battery_bound and problem.tf < SHORT_TF.get(kind, 0.0)
-    if (problem.tf > LONG_TF[kind] and not battery_bound) or short:
+    short = held and problem.tf < SHORT_TF.get(kind, 0.0)
+    if short and battery_bound:
+        names.remove("continuation")     # the walk down's 40 s anchor is itself infeasible there
+    elif (problem.tf > LONG_TF[kind] and not battery_bound) or short:
         names.remove("continuation")
         names.insert(0, "continuation")
     return names

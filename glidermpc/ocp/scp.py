@@ -625,10 +625,8 @@ class SCPSolver:
                 self._defect_at_raise = self.defect_norm
                 self._set_weights(np.minimum(10.0 * self.qp.weights, s.penalty_max))
             else:
-                worst = self.worst_violation()
                 self._finish(Status.INFEASIBLE,
-                             f"infeasible: the dynamics cannot be met within the bounds; least violation "
-                             f"{worst['value']:.3g} {worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
+                             f"infeasible: the dynamics cannot be met within the bounds; {self._least_violation()}")
                 return
         if self._stalled():
             window = self._stall_window()
@@ -645,15 +643,13 @@ class SCPSolver:
                     and self._flat >= FLAT_PREDICTIONS):
                 # at the largest weight the model predicts no decrease and its defects cannot
                 # be reduced: a stationary point of the violation, which no smaller step leaves
-                worst = self.worst_violation()
                 self._finish(Status.INFEASIBLE,
                              f"infeasible (locally: at the largest penalty the linearised defects could not be "
-                             f"reduced, and the trust region closed); least violation {worst['value']:.3g} "
-                             f"{worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s")
+                             f"reduced, and the trust region closed); {self._least_violation()}")
                 return
             window = self._stall_window()[-2:]
             if (self.defect_norm <= s.tol_defect and len(window) == 2 and window[1].radius >= STATIONARY_RADIUS
-                    and abs(window[1].cost - window[0].cost) <= s.tol_stall * abs(window[1].cost)):
+                    and self._cost_unchanged(window)):
                 # feasible, and the last accepted step, taken in an open region, left the cost as
                 # it was: the steps the region then rejected were the QPs' round-off, which L1
                 # weights of 1e7-1e8 magnify (a step accepted in a closed region proves nothing)
@@ -685,8 +681,18 @@ class SCPSolver:
         window = self._stall_window()
         if len(window) <= s.stall_iterations or any(not r.defect <= s.tol_defect for r in window):
             return False
+        return self._cost_unchanged(window)
+
+    def _cost_unchanged(self, window) -> bool:
+        """Whether the cost changed by at most ``tol_stall`` (relative) from the first record of
+        ``window`` to its last."""
         first, last = window[0].cost, window[-1].cost
-        return bool(np.isfinite(first) and np.isfinite(last) and abs(first - last) <= s.tol_stall * abs(last))
+        return bool(np.isfinite(first) and np.isfinite(last) and abs(first - last) <= self.settings.tol_stall * abs(last))
+
+    def _least_violation(self) -> str:
+        """The largest remaining defect, as the infeasible verdicts report it."""
+        worst = self.worst_violation()
+        return f"least violation {worst['value']:.3g} {worst['unit']} in {worst['state']} at t = {worst['t']:.3g} s"
 
     def worst_violation(self) -> dict:
         """The largest remaining defect: its state, unit, time and value."""

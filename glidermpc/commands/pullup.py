@@ -357,13 +357,13 @@ def _summary_rigid(sched, ok=True):
     u = sched.control_at(sched.t)
     p = sched.model.params
     err = sched.flyout.get("target_error", {})
+    peak_xcm_rate = float(abs(u[:, 0]).max()) * 1e3
     print(f"peak |alpha| {math.degrees(abs(X[:, 1]).max()):.3f} deg   peak |Xcm rate| "
-          f"{abs(u[:, 0]).max() * 1e3:.3f} mm/s   Xcm {X[:, 5].min() * 1e3:.2f}..{X[:, 5].max() * 1e3:.2f} mm")
+          f"{peak_xcm_rate:.3f} mm/s   Xcm {X[:, 5].min() * 1e3:.2f}..{X[:, 5].max() * 1e3:.2f} mm")
     peak_pump = float(abs(pump_rate_ccps_from_UW(u[:, 1], p)).max())
     print(f"peak |pump| {peak_pump:.1f} cc/s   "
           f"V {X[:, 0].min():.3f}..{X[:, 0].max():.3f} m/s")
     _pump_note(peak_pump, bounded=bool(sched.problem.u_hi[1] < math.inf) or not ok)
-    peak_xcm_rate = float(abs(u[:, 0]).max()) * 1e3
     if peak_xcm_rate > SLOCUM_XCM_RATE_MMPS * 1.001 and sched.problem.u_hi[0] == math.inf and ok:
         print(f"note        the peak Xcm rate is beyond a Slocum battery's (about {SLOCUM_XCM_RATE_MMPS:g} mm/s): "
               f"add --xcm-rate-max-mmps {SLOCUM_XCM_RATE_MMPS:g} --pump-max-ccps {SLOCUM_PUMP_CCPS:g} --shortest-tf "

@@ -28,8 +28,8 @@ from glidermpc.glider.models import PointMassModel, RigidBodyModel
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.status import Status
 
-__all__ = ["rate_indices", "transfer_guess", "secant_guess", "problem_at_tf", "problem_on_own_grid", "tf_path",
-           "continue_in_tf", "CONTINUATION_DEFAULTS", "DESCENT_DEFAULTS"]
+__all__ = ["rate_indices", "transfer_guess", "secant_guess", "problem_at_tf", "problem_on_own_grid", "walks_down",
+           "tf_path", "continue_in_tf", "CONTINUATION_DEFAULTS", "DESCENT_DEFAULTS"]
 
 #: Continuation settings: largest tf ratio of one step, intervals and RK4 substep [s] of the
 #: intermediate steps (by model class name), and the iteration budget of each step (unbounded,
@@ -207,8 +207,13 @@ def transfer_guess(result, disc, window=None):
         X[:, i] *= np.interp(s_nodes, t_old, factor)
     for j in controls:
         U[:, j] *= np.interp(s_u, t_old, factor)
-    X[0] = prob.x0
-    X[-1] = prob.xf
+    return _with_problem_ends(X, U, disc)
+
+
+def _with_problem_ends(X, U, disc):
+    """A guess with ``disc``'s problem's end states and fixed controls imposed."""
+    prob = disc.problem
+    X[0], X[-1] = prob.x0, prob.xf
     for j, value in prob.fixed_controls.items():
         U[:, j] = np.broadcast_to(value, (disc.n_unodes,))
     return X, U
@@ -234,12 +239,7 @@ def secant_guess(previous, current, disc):
     Xa, Ua = transfer_guess(previous, disc)
     Xb, Ub = transfer_guess(current, disc)
     k = (tf - tf_b) / (tf_b - tf_a)
-    X, U = Xb + k * (Xb - Xa), Ub + k * (Ub - Ua)
-    prob = disc.problem
-    X[0], X[-1] = prob.x0, prob.xf
-    for j, value in prob.fixed_controls.items():
-        U[:, j] = np.broadcast_to(value, (disc.n_unodes,))
-    return X, U
+    return _with_problem_ends(Xb + k * (Xb - Xa), Ub + k * (Ub - Ua), disc)
 
 
 def problem_at_tf(problem, tf, N=None):
@@ -275,6 +275,12 @@ def problem_at_tf(problem, tf, N=None):
     if problem.u_track is not None:
         changes["u_track"] = None
     return problem.replace(**changes)
+
+
+def walks_down(problem, tf_from) -> bool:
+    """Whether continuation from ``tf_from`` to ``problem.tf`` is a walk down of
+    :data:`DESCENT_DEFAULTS` (run on the problem's own grid)."""
+    return problem.tf < tf_from and type(problem.model).__name__ in DESCENT_DEFAULTS
 
 
 def problem_on_own_grid(problem, tf):
@@ -347,7 +353,7 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
     """
     d = CONTINUATION_DEFAULTS
     kind = type(problem.model).__name__
-    if problem.tf < start.problem.tf and kind in DESCENT_DEFAULTS:
+    if walks_down(problem, start.problem.tf):
         return _descend(problem, start, solve_step, final_step, DESCENT_DEFAULTS[kind],
                         d["max_substep"][kind] if max_substep is None else max_substep, progress, start_weight,
                         penalty_max)
@@ -367,19 +373,22 @@ def continue_in_tf(problem, start, solve_step, final_step, ratio=None, N=None, m
         solver = solve_step(step_problem, MultipleShooting(max_substep=max_substep),
                             lambda disc, cur=current: transfer_guess(cur, disc))
         steps.append(_step_record(solver, tf, N, t0))
-        if progress is not None:
-            progress(f"continuation tf = {tf:.4g} s: {solver.status.value}, cost {steps[-1]['cost']:.6g}, "
-                     f"{solver.counters.iterations} iterations")
+        _announce(progress, steps[-1], "{:.4g}")
         if solver.status is not Status.CONVERGED:
             return None, steps
         current = solver.result("continuation")
     t0 = time.perf_counter()
     solver = final_step(lambda disc, cur=current: transfer_guess(cur, disc))
     steps.append(_step_record(solver, problem.tf, problem.N, t0))
-    if progress is not None:
-        progress(f"continuation tf = {problem.tf:.4g} s (final grid): {solver.status.value}, "
-                 f"cost {steps[-1]['cost']:.6g}, {solver.counters.iterations} iterations")
+    _announce(progress, steps[-1], "{:.4g}", " (final grid)")
     return solver, steps
+
+
+def _announce(progress, step, tf_format, where=""):
+    """One step's line to ``progress`` (when given), its tf in ``tf_format``."""
+    if progress is not None:
+        progress(f"continuation tf = {tf_format.format(step['tf'])} s{where}: {step['status']}, "
+                 f"cost {step['cost']:.6g}, {step['iterations']} iterations")
 
 
 def _step_record(solver, tf, N, t0):
@@ -422,9 +431,7 @@ def _descend(problem, start, solve_step, final_step, rule, max_substep, progress
         solver = solve_step(problem_on_own_grid(problem, tf), MultipleShooting(max_substep=max_substep),
                             guess_from(previous, current), penalty=weight)
         steps.append(_step_record(solver, tf, problem.N, t0))
-        if progress is not None:
-            progress(f"continuation tf = {tf:.5g} s: {solver.status.value}, cost {steps[-1]['cost']:.6g}, "
-                     f"{solver.counters.iterations} iterations")
+        _announce(progress, steps[-1], "{:.5g}")
         if solver.status is not Status.CONVERGED:
             fraction *= 0.5
             if fraction < rule["least"]:
@@ -447,7 +454,5 @@ def _descend(problem, start, solve_step, final_step, rule, max_substep, progress
     t0 = time.perf_counter()
     solver = final_step(guess_from(previous, current), penalty=weight)
     steps.append(_step_record(solver, target, problem.N, t0))
-    if progress is not None:
-        progress(f"continuation tf = {target:.5g} s (final grid): {solver.status.value}, "
-                 f"cost {steps[-1]['cost']:.6g}, {solver.counters.iterations} iterations")
+    _announce(progress, steps[-1], "{:.5g}", " (final grid)")
     return solver, steps

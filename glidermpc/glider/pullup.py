@@ -206,13 +206,18 @@ SHORT_TF = {"RigidBodyModel": 35.0}
 SHORT_ANCHOR_TF = {"RigidBodyModel": 40.0}
 
 
+def _short_held(problem) -> bool:
+    """A rigid-body pull-up with its pump held, below :data:`SHORT_TF`."""
+    kind = type(problem.model).__name__
+    return 1 in problem.fixed_controls and problem.tf < SHORT_TF.get(kind, 0.0)
+
+
 def anchor_tf(problem) -> float:
     """The tf [s] continuation starts from for ``problem``: :data:`ANCHOR_TF` of its model
     (:data:`SHORT_ANCHOR_TF` below :data:`SHORT_TF`, the pump held), or
     :data:`ANCHOR_RATE_FACTOR` times its rate-limit bound when that is later."""
     kind = type(problem.model).__name__
-    short = 1 in problem.fixed_controls and problem.tf < SHORT_TF.get(kind, 0.0)
-    anchor = SHORT_ANCHOR_TF[kind] if short else ANCHOR_TF[kind]
+    anchor = SHORT_ANCHOR_TF[kind] if _short_held(problem) else ANCHOR_TF[kind]
     return max(anchor, ANCHOR_RATE_FACTOR * rate_limit_time(problem))
 
 #: Iterations each start of the default strategy gets in its first round [-] (a strategy of one
@@ -669,7 +674,7 @@ def _start_names(problem, strategy, table):
     # under a Slocum's battery speed the held pump's anchors (40 s, 90 s) are infeasible (the
     # shortest tf is 101.5 s), and the straight start converges from there to 300 s in 6-47 iterations
     battery_bound = held and math.isfinite(problem.u_hi[0])
-    short = held and problem.tf < SHORT_TF.get(kind, 0.0)
+    short = rigid and _short_held(problem)
     if short and battery_bound:
         names.remove("continuation")     # the walk down's 40 s anchor is itself infeasible there
     elif (problem.tf > LONG_TF[kind] and not battery_bound) or short:
@@ -862,7 +867,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if abs(math.log(problem.tf / anchor)) < 1e-9:
             raise RuntimeError("continuation needs a tf other than the anchor's")
         d = cont.CONTINUATION_DEFAULTS
-        if problem.tf < anchor and kind in cont.DESCENT_DEFAULTS:
+        if cont.walks_down(problem, anchor):
             anchor_problem = cont.problem_on_own_grid(problem, anchor)     # as the walk down runs
         else:
             anchor_problem = cont.problem_at_tf(problem, anchor, N=d["N"])

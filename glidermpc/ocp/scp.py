@@ -687,7 +687,8 @@ class SCPSolver:
         """Whether the cost changed by at most ``tol_stall`` (relative) from the first record of
         ``window`` to its last."""
         first, last = window[0].cost, window[-1].cost
-        return bool(np.isfinite(first) and np.isfinite(last) and abs(first - last) <= self.settings.tol_stall * abs(last))
+        return bool(np.isfinite(first) and np.isfinite(last)
+                    and abs(first - last) <= self.settings.tol_stall * abs(last))
 
     def _least_violation(self) -> str:
         """The largest remaining defect, as the infeasible verdicts report it."""

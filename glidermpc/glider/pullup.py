@@ -370,7 +370,7 @@ PULLUP_EDGES = PullupEdges()
 #: low and follows them takes 76-88 iterations on the report's cases; starting at 1e4 takes
 #: 6-10, to the same optima. With the pump free the engine's default (100) is the better start:
 #: 10 iterations to J = 1.7749e-05, where 1e4 took 29 to a worse local optimum (6.0318e-05).
-RIGID_SCP_DEFAULTS = {"penalty": 1e4}
+RIGID_SCP_DEFAULTS = {"penalty": 1e4, "scale_controls_to_guess": True}
 
 #: SCP settings for the point mass whose pump rate is bounded, when none are given. Its optimum
 #: rides the rate limit and the speed floor on arcs whose ends move one node at a time, about

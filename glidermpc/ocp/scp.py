@@ -18,7 +18,7 @@ from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.ocp.qp import TrustRegionQP, make_backend
 from glidermpc.ocp.status import Status
 
-__all__ = ["SCPSettings", "SCPSolver", "IterationRecord", "ITERATION_COLUMNS",
+__all__ = ["SCPSettings", "SCPSolver", "control_scale", "IterationRecord", "ITERATION_COLUMNS",
            "update_trust_region", "solve", "format_iteration_header", "format_iteration"]
 
 
@@ -121,6 +121,12 @@ class SCPSettings:
         Add the curvature of the dynamics, weighted by the last QP's duals, to the subproblem,
         convexified by a Gauss-Newton term sigma J'J that vanishes on the linearised defects
         (an SQP step; superlinear convergence where the plain SCP step converges linearly).
+    scale_controls_to_guess : bool
+        Scale each free control by its root-mean-square over the guess wherever that exceeds the
+        model's typical magnitude (``model.u_scale``), fixed for the solver's life (restarts
+        keep it). A guess whose controls run far above their typical size makes the normalised
+        cost huge, and the L1 weights then far below exact: the first QP trades the defects for
+        cost, and the steps crawl back.
     verbose : bool
         Print the iteration table while solving.
     """
@@ -146,13 +152,14 @@ class SCPSettings:
     max_qp_failures: int = 4     # consecutive QP failures before SOLVER_FAILED
     second_order_correction: bool = True  # on a poor ratio, re-solve once with the defects' curvature error
     second_order: bool = True    # add the dynamics' curvature, weighted by the QP duals, to the QP
+    scale_controls_to_guess: bool = False  # a free control's scale: max(model.u_scale, its RMS over the guess)
     verbose: bool = False        # print the iteration table
 
     def __post_init__(self):
         integer("SCPSettings.stall_iterations", self.stall_iterations, 1, 10 ** 6)
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in ("verbose", "second_order", "second_order_correction"):
+            if f.name in ("verbose", "second_order", "second_order_correction", "scale_controls_to_guess"):
                 continue
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"SCPSettings.{f.name} must be finite and > 0, got {v!r}")
@@ -198,6 +205,27 @@ def update_trust_region(rho: float, radius: float, s: SCPSettings, may_grow: boo
     if rho > s.rho_grow and may_grow:
         return min(s.grow * radius, s.radius_max), True
     return radius, True
+
+
+def control_scale(problem: OptimalControlProblem, U) -> np.ndarray:
+    """The controls' typical magnitudes for a guess: each free control's root-mean-square over
+    ``U`` where that exceeds ``model.u_scale``, else the model's (a held control keeps it).
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem.
+    U : array_like
+        The guess's controls, shape ``(n_unodes, n_u)``.
+    """
+    base = np.asarray(problem.model.u_scale, float)
+    U = np.asarray(U, float)
+    if U.ndim != 2 or U.shape[1] != base.size or not np.all(np.isfinite(U)):
+        raise ValueError(f"U must be finite controls of shape (nodes, {base.size}), got shape {U.shape}")
+    scale = base.copy()
+    free = list(problem.free_controls)
+    scale[free] = np.maximum(base[free], np.sqrt(np.mean(U[:, free] ** 2, axis=0)))
+    return scale
 
 
 @dataclass
@@ -324,7 +352,9 @@ class SCPSolver:
         self.transcription = transcription if transcription is not None else MultipleShooting()
         self.disc = discretization if discretization is not None else self.transcription.discretize(problem)
         self.cost = QuadraticCost(self.disc)
-        self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order)
+        u_scale = control_scale(problem, guess[1]) if self.settings.scale_controls_to_guess else None
+        self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order,
+                                u_scale=u_scale)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
         self.qp.adapt_to(self.backend)
         self._hess_diag = np.flatnonzero(self.disc.hess_rows == self.disc.hess_cols)

@@ -207,16 +207,22 @@ class TrustRegionQP:
     second_order : bool
         Make room for the dynamics' curvature and the Gauss-Newton term in P's pattern (the
         SCP's ``second_order`` setting); without it P holds only the cost and the trust term.
+    u_scale : array_like, optional
+        The controls' typical magnitudes, shape ``(n_u,)``, > 0; default the model's
+        (``model.u_scale``). The states keep the model's.
     """
 
-    def __init__(self, disc, cost, penalty: float, second_order: bool = True):
+    def __init__(self, disc, cost, penalty: float, second_order: bool = True, u_scale=None):
         self.disc, self.cost, self.penalty = disc, cost, float(penalty)
         prob, model = disc.problem, disc.model
         nz, nc = disc.n_z, disc.n_constraints
         self.n_z, self.n_c = nz, nc
         self.n_var = nz + 2 * nc
+        u_scale = model.u_scale if u_scale is None else np.asarray(u_scale, float)
+        if u_scale.shape != (disc.n_u,) or not np.all(np.isfinite(u_scale)) or np.any(u_scale <= 0):
+            raise ValueError(f"u_scale must be {disc.n_u} finite typical magnitudes > 0, got {u_scale!r}")
         self.z_scale = disc.pack(np.broadcast_to(model.x_scale, (disc.n_nodes, disc.n_x)),
-                                 np.broadcast_to(model.u_scale, (disc.n_unodes, disc.n_u)))
+                                 np.broadcast_to(u_scale, (disc.n_unodes, disc.n_u)))
         self.c_scale = disc.constraint_scale
         self._jac_factor = self.z_scale[disc.jac_cols] / self.c_scale[disc.jac_rows]
         # the cost's upper triangle in scaled variables, entry by entry (no sparse products)

@@ -297,9 +297,15 @@ def test_a_slow_pump_at_long_tf_converges_within_the_stall_margin():
 #: same multiple-shooting NLP (the graded grid of 100 intervals, the same RK4 substeps, first-order
 #: hold and cost quadrature; tol 1e-10, the bounds not relaxed), walking tf down from the straight
 #: line at 33 s, each tf started from the optimum before: ``python
-#: benchmarks/bench_rigid_shortest.py``. The cost rises 200-fold from 33 s to 29 s.
+#: benchmarks/bench_rigid_shortest.py``. The cost rises 200-fold from 33 s to 29 s, and 1.4e5-fold to 28.4 s.
 RIGID_NEAR_SHORTEST_IPOPT = {33.0: 1.04979649e-3, 32.0: 1.60206081e-3, 31.0: 3.19923376e-3,
-                             30.0: 1.23702275e-2, 29.5: 3.86841675e-2, 29.25: 8.24352270e-2}
+                             30.0: 1.23702275e-2, 29.5: 3.86841675e-2, 29.25: 8.24352270e-2,
+                             29.0: 2.13097532e-1, 28.75: 7.97472880e-1, 28.5: 1.21467303e1,
+                             28.4: 1.47022198e2}
+#: IPOPT detects 28.3 s infeasible; the walk down converges at 28.374 s, so the shortest tf lies
+#: in (28.3, 28.374] s. There two IPOPT runs from neighbouring optima differ by 3e-6 (28.4 s:
+#: 147.022198 and 147.021748), so the comparison is looser below this.
+IPOPT_SPREAD_BELOW = 28.6
 
 
 @pytest.mark.slow
@@ -311,13 +317,15 @@ def test_near_its_shortest_tf_the_rigid_body_converges_to_ipopts_optimum(tf):
     more than 250 at 29.5 s): the default walks tf down from 40 s instead."""
     r = solve_pullup(rigid_body_problem(tf=tf))
     assert r.status == "converged", r.message
-    assert r.cost == pytest.approx(RIGID_NEAR_SHORTEST_IPOPT[tf], rel=1e-6)
+    assert r.cost == pytest.approx(RIGID_NEAR_SHORTEST_IPOPT[tf], rel=1e-6 if tf > IPOPT_SPREAD_BELOW else 1e-5)
     assert np.abs(r.X[:, 1]).max() <= math.radians(7.0) + 1e-9
     assert math.degrees(np.abs(r.X[:, 1]).max()) > 6.999          # the bound is what limits it
     # flown again by the adaptive integrator it ends on the climb; the RK4 substep's error grows
-    # as the manoeuvre sharpens (scaled: 1.3e-6 at 29.5 s, 3.2e-6 at 29.25 s)
+    # as the manoeuvre sharpens (scaled: 1.3e-6 at 29.5 s, 7.1e-6 at 29 s, 1.0e-5 at 28.75 s and
+    # 1.2e-4 at 28.4 s, where the battery peaks at 5 and 123 m/s)
     err = r.flyout["target_error"]
-    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < (1e-6 if tf >= 30.0 else 1e-5)
+    bound = 1e-6 if tf >= 30.0 else 1e-5 if tf >= 29.0 else 3e-4
+    assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < bound
 
 
 @pytest.mark.slow

@@ -48,7 +48,10 @@ CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}
 #: the last two solutions, and starts its L1 weights at a multiple of the last solution's:
 #:
 #: * ``first``: the first step, as a fraction of tf [-]; ``largest``: the longest [-];
-#: * ``least``: the smallest step tried after failures, a fraction of tf [-];
+#: * ``least``: the smallest step, a fraction of tf [-]. Within 0.1 s of the shortest tf (the
+#:   rigid body's lies in 28.30-28.37 s) the cost rises eightfold in 0.06 s: at 0.2 % the walk
+#:   stopped at 28.48 s (J = 18), its next step (28.42 s, J = 77) failing; at 0.02 % it walks
+#:   on in steps of 0.01-0.02 s to 28.40 s (J = 147.022, IPOPT's);
 #: * ``quick`` / ``slow``: a step converged within ``quick`` iterations lengthens the next by
 #:   ``grow``, one beyond ``slow`` halves it; a failed step is retried at half the length;
 #: * ``rise``: the next step is no longer than the cost's last rate of rise (per second of tf,
@@ -66,7 +69,7 @@ CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}
 #: * ``extrapolate``: the longest secant, in steps of the last two optima's spacing [-]; beyond
 #:   it the guess is the last optimum stretched;
 #: * ``steps``: the most steps of one walk [-] (29.25 s takes 9-11).
-DESCENT_DEFAULTS = {"RigidBodyModel": {"first": 0.08, "largest": 0.5, "least": 0.002, "quick": 12, "slow": 30,
+DESCENT_DEFAULTS = {"RigidBodyModel": {"first": 0.08, "largest": 0.5, "least": 0.0002, "quick": 12, "slow": 30,
                                        "grow": 1.5, "rise": 1.5, "carry": 3.0, "carry_max": 0.5,
                                        "extrapolate": 2.0, "steps": 40}}
 
@@ -399,8 +402,10 @@ def _step_record(solver, tf, N, t0):
 def _descend(problem, start, solve_step, final_step, rule, max_substep, progress, start_weight, penalty_max):
     """:func:`continue_in_tf` down towards the shortest tf, in steps sized by ``rule`` (an
     entry of :data:`DESCENT_DEFAULTS`), on the problem's own grid scaled to each tf, down to
-    the target tf itself; then the target problem from there (the same grid, integrated as the
-    caller's transcription does). A coarser grid's shortest tf is longer (the rigid body's on
+    the target tf itself; then the target problem from there. The steps integrate with
+    ``max_substep``: the caller's own, as :func:`solve_pullup` passes it (near the shortest tf
+    the optimum is that sensitive to the integration: at 28.5 s the cost is 5.87 with 0.25 s
+    substeps and 12.15 with 0.1 s). A coarser grid's shortest tf is longer (the rigid body's on
     N = 50 about 30.4 s, where IPOPT converges on N = 100 at 29 s), so it cannot lead the way.
     When the steps cannot reach the target tf, the target problem is solved from the last one
     that converged. ``penalty_max`` is the steps' settings' (the carried weights stay below it)."""

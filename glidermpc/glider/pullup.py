@@ -903,6 +903,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             return run(problem, transcription, disc, g_(disc), budget, pause, penalty=penalty)
 
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress,
+                                       max_substep=transcription.max_substep if cont.walks_down(problem, anchor) else None,
                                        start_weight=float(np.max(sa.qp.weights)), penalty_max=settings.penalty_max)
         steps.insert(0, {"tf": anchor, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
@@ -1185,6 +1186,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         chosen.cost, chosen.status, chosen.message = chosen.steps[-1]["cost"], polished.status.value, polished.message
     transcription, disc = user_transcription, user_disc
     sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined
+    if not conv:
+        sched.message += _walk_reach(attempts, problem.tf)
     sched.counters["branches"] = found
     if len(found) > 1:
         sched.message += ("; " + str(len(found)) + " branches: " +
@@ -1218,6 +1221,19 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     if chosen.converged:
         chosen.result = sched
     return sched
+
+
+def _walk_reach(attempts, tf) -> str:
+    """Where a walk in tf that stopped short of ``tf`` last converged, as a note for a result
+    that did not converge ("" when no walk stopped short): near the shortest feasible tf the
+    walk down converges to within a step or two of it."""
+    reached = [(s["tf"], s["cost"]) for a in attempts if a.start == "continuation" for s in a.steps
+               if s.get("status") == Status.CONVERGED.value and s.get("tf", tf) != tf]
+    if not reached:
+        return ""
+    nearest, cost = min(reached, key=lambda r: abs(r[0] - tf))
+    return (f"; the continuation converged at tf = {nearest:.6g} s (cost {cost:.6g}) and no nearer"
+            + (": the shortest feasible tf may lie between" if nearest > tf else ""))
 
 
 def _excess_between_nodes(result) -> np.ndarray:

@@ -229,8 +229,12 @@ TRIAL_ITERATIONS = 40
 #: Scaled defect below which a start of the default strategy still running after its first
 #: round is taken as feasible and finished before the next start is tried [-] (continuation's
 #: last step with a 40 cc/s pump bound took 50-70 iterations, at 4e-6 and below after 40; since
-#: the pump's arc keeps its duration on transfer, 8-10).
-FEASIBLE_DEFECT = 1e-5
+#: the pump's arc keeps its duration on transfer, 8-10). At 1e-5 the straight start of the rigid
+#: body under a Slocum's battery speed at 300 s was left at 1.2e-5, and two starts that could not
+#: converge ran for 5.6 s before it was resumed (47 iterations, 7.7 s in all; 1.8 s at 1e-4). The
+#: costs, strategies and times of benchmarks/bench_long_manoeuvres.py (with and without a 40 cc/s
+#: pump bound) did not change.
+FEASIBLE_DEFECT = 1e-4
 
 #: Iterations every start of ``multistart`` gets in its first round [-]. A start still running
 #: after them goes on (to the settings' ``max_iterations``) only while its cost is within

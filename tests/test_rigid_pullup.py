@@ -420,12 +420,20 @@ def test_just_above_its_shortest_tf_under_a_slocum_battery_speed_the_rigid_body_
     assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < 1e-5
 
 
-def test_under_a_slocum_battery_speed_a_long_pull_up_goes_straight_to_ipopts_optimum():
-    """At 150 s the held pump's continuation anchor (90 s) would be infeasible under the battery
-    bound; the straight start converges at once, to IPOPT's optimum on the same NLP (5.13499933e-6,
-    from the straight line, tol 1e-10, bounds not relaxed), the battery within its rate."""
-    r = solve_pullup(rigid_body_problem(tf=150.0, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
+#: IPOPT's optima of long pull-ups under a Slocum's battery speed (the same NLP, from the straight
+#: line, tol 1e-10, bounds not relaxed; ``python benchmarks/bench_rigid_shortest.py
+#: --xcm-rate-max-mmps 0.69 --tf 300 150``). At 300 s its tolerance leaves it 9.7e-6 above ours.
+SLOCUM_RATE_LONG_IPOPT = {150.0: 5.13499933e-6, 300.0: 1.89094473e-6}
+
+
+@pytest.mark.parametrize("tf", sorted(SLOCUM_RATE_LONG_IPOPT))
+def test_under_a_slocum_battery_speed_a_long_pull_up_goes_straight_to_ipopts_optimum(tf):
+    """The held pump's continuation anchor (90 s) would be infeasible under the battery bound;
+    the straight start converges alone (at 300 s after its trial budget, feasible to 1.2e-5
+    then), no dearer than IPOPT's optimum and within its tolerance, the battery within its rate."""
+    r = solve_pullup(rigid_body_problem(tf=tf, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
     assert r.status == "converged", r.message
     assert [a.start for a in r.attempts] == ["straight"]
-    assert r.cost == pytest.approx(5.13499933e-6, rel=1e-6)
+    ipopt = SLOCUM_RATE_LONG_IPOPT[tf]
+    assert ipopt * (1 - 2e-5) <= r.cost <= ipopt * (1 + 1e-6)
     assert np.abs(r.control_at(r.t)[:, 0]).max() <= SLOCUM_XCM_RATE * (1 + 1e-9)

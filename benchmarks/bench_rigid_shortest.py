@@ -71,13 +71,13 @@ def main():
     except ImportError:
         raise SystemExit("bench_rigid_shortest: CasADi is not installed (pip install '.[bench]')") from None
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    print(f"{'tf [s]':>7} {'default':>15} {'cost':>15} {'time [s]':>9} {'start':>13}  "
+    print(f"{"tf [s]":>7} {'default':>15} {'cost':>15} {'time [s]':>9} {'start':>13}  "
           f"{'IPOPT':>18} {'cost':>15} {'iter':>5} {'time [s]':>9}  {'rel. diff':>9}")
     peer_last = None
     for tf in sorted(args.tf, reverse=True):
         problem = rigid_body_problem(tf=tf, xcm_rate_max=rate)
         disc = MultipleShooting().discretize(problem)       # the default call's own
-        line = f"{tf:7.2f} "
+        line = f"{tf:7.3f} "
         if args.peer_only:
             line += f"{'-':>15} {'-':>15} {'-':>9} {'-':>13}  "
         else:

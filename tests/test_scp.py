@@ -276,3 +276,47 @@ def test_a_region_closing_on_steps_accepted_in_a_closed_region_is_no_convergence
     assert s.counters.accepted > 0 and s.defect_norm <= s.settings.tol_defect
     assert s.cost.value(s.z) > 2.0                       # far from the optimum's 0.41
     assert s.status is Status.SOLVER_FAILED, s.message
+
+
+def test_controls_far_above_their_typical_size_are_scaled_to_the_guess():
+    """At tf = 29 s the rigid body's battery runs at 0.3 m/s RMS against its typical 0.5 mm/s.
+    Scaled by the model, the normalised cost is 3e6 and the L1 weights (1e4) are far from exact:
+    from the optimum itself, the first QP trades the defects for cost. Scaled to the guess, the
+    optimum is a fixed point of the SCP."""
+    from glidermpc.glider.pullup import default_settings
+    from glidermpc.glider.rigid_pullup import rigid_body_problem
+    from glidermpc.ocp.scp import SCPSolver, control_scale
+
+    optimum = solve_pullup(rigid_body_problem(tf=29.0), fly_out=False)
+    assert optimum.status == "converged", optimum.message
+    problem, base = optimum.problem, optimum.model.u_scale
+    scale = control_scale(problem, optimum.U)
+    assert scale[0] == pytest.approx(np.sqrt(np.mean(optimum.U[:, 0] ** 2)), rel=1e-12)
+    assert scale[0] > 100 * base[0]
+    assert scale[1] == base[1]                               # the pump is held: its scale stays
+    runs = {}
+    for scaled in (True, False):
+        s = SCPSolver(problem, (optimum.X, optimum.U),
+                      settings=default_settings(problem, scale_controls_to_guess=scaled, max_iterations=3))
+        s.run()
+        runs[scaled] = s
+    assert runs[True].status == "converged" and runs[True].counters.iterations <= 2
+    assert runs[True].cost.value(runs[True].z) == pytest.approx(optimum.cost, rel=1e-9)
+    first = runs[False].history[0]
+    assert first.accepted and first.defect > 1e-2            # the defects traded for cost
+    assert first.cost < 1e-2 * optimum.cost
+
+
+def test_a_control_scale_needs_controls_of_the_problems_shape():
+    from glidermpc.ocp.qp import TrustRegionQP
+    from glidermpc.ocp.cost import QuadraticCost
+    from glidermpc.ocp.scp import control_scale
+
+    problem = report_problem()
+    with pytest.raises(ValueError, match=r"U must be finite controls of shape \(nodes, 2\)"):
+        control_scale(problem, np.zeros((problem.N + 1, 3)))
+    with pytest.raises(ValueError, match="U must be finite"):
+        control_scale(problem, np.full((problem.N + 1, 2), np.nan))
+    disc = MultipleShooting().discretize(problem)
+    with pytest.raises(ValueError, match="u_scale must be 2 finite typical magnitudes > 0"):
+        TrustRegionQP(disc, QuadraticCost(disc), 100.0, u_scale=[0.02, 0.0])

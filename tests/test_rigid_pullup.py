@@ -301,10 +301,11 @@ def test_a_slow_pump_at_long_tf_converges_within_the_stall_margin():
 RIGID_NEAR_SHORTEST_IPOPT = {33.0: 1.04979649e-3, 32.0: 1.60206081e-3, 31.0: 3.19923376e-3,
                              30.0: 1.23702275e-2, 29.5: 3.86841675e-2, 29.25: 8.24352270e-2,
                              29.0: 2.13097532e-1, 28.75: 7.97472880e-1, 28.5: 1.21467303e1,
-                             28.4: 1.47022198e2}
-#: IPOPT detects 28.3 s infeasible; the walk down converges at 28.374 s, so the shortest tf lies
-#: in (28.3, 28.374] s. There two IPOPT runs from neighbouring optima differ by 3e-6 (28.4 s:
-#: 147.022198 and 147.021748), so the comparison is looser below this.
+                             28.4: 1.47022198e2, 28.38: 2.77494965e2}
+#: IPOPT detects 28.36 s infeasible and stops at its "acceptable" level at 28.37 s; the default
+#: converges at 28.375 s: the shortest tf lies near 28.37 s. There two IPOPT runs from
+#: neighbouring optima differ by 3e-6 (28.4 s: 147.022198 and 147.021748), so the comparison is
+#: looser below this.
 IPOPT_SPREAD_BELOW = 28.6
 
 
@@ -322,7 +323,7 @@ def test_near_its_shortest_tf_the_rigid_body_converges_to_ipopts_optimum(tf):
     assert math.degrees(np.abs(r.X[:, 1]).max()) > 6.999          # the bound is what limits it
     # flown again by the adaptive integrator it ends on the climb; the RK4 substep's error grows
     # as the manoeuvre sharpens (scaled: 1.3e-6 at 29.5 s, 7.1e-6 at 29 s, 1.0e-5 at 28.75 s and
-    # 1.2e-4 at 28.4 s, where the battery peaks at 5 and 123 m/s)
+    # 1.2e-4 at 28.4 s and 1.7e-4 at 28.38 s, where the battery peaks at 5, 123 and 161 m/s)
     err = r.flyout["target_error"]
     bound = 1e-6 if tf >= 30.0 else 1e-5 if tf >= 29.0 else 3e-4
     assert max(abs(err[k]) / s for k, s in zip(err, r.model.x_scale)) < bound

@@ -359,6 +359,23 @@ def test_the_cli_and_the_library_agree_on_which_pullups_run_several_starts(argv)
     assert _one_shot(args) is not several
 
 
+@pytest.mark.parametrize("flags", [["--tf", "30"], ["--tf", "34.9"], ["--tf", "35"], ["--tf", "60"],
+                                   ["--tf", "30", "--xcm-rate-max-mmps", "0.69"], ["--tf", "30", "--free-pump"]])
+def test_the_cli_and_the_library_agree_on_which_pullups_walk_tf_down(flags):
+    # a walk down is one solve a step: the CLI takes the compiled engine for it (30 s: 1.8 s
+    # against 6.1 s on numpy and OSQP), deciding before numpy loads
+    from glidermpc.cli import _one_shot, _parser
+    from glidermpc.commands._args import problem_from_args
+    from glidermpc.glider.pullup import RIGID_STRATEGIES, _start_names, anchor_tf
+
+    argv = ["pullup", "--model", "rigid-body", *flags]
+    args = _parser(argv).parse_args(argv)
+    problem = problem_from_args(args)
+    walks = _start_names(problem, "auto", RIGID_STRATEGIES)[0] == "continuation" and anchor_tf(problem) > problem.tf
+    assert _one_shot(args) is not walks
+    assert walks == (flags == ["--tf", "30"] or flags == ["--tf", "34.9"])
+
+
 def test_a_pump_bounded_point_mass_pullup_runs_the_compiled_engine():
     # its default runs four starts: numba's start-up pays back (40 cc/s, tf 90 s: 3.0 s, 11.1 s
     # on numpy alone); one start stays on numpy

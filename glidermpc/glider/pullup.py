@@ -16,7 +16,7 @@ from glidermpc.checks import real
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.models import PointMassModel, RigidBodyModel, WithPosition
 from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
-from glidermpc.glider.start_rule import SCANNING_STRATEGIES, keeps_the_cheapest
+from glidermpc.glider.start_rule import RIGID_SHORT_TF, SCANNING_STRATEGIES, keeps_the_cheapest
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
@@ -200,9 +200,9 @@ ANCHOR_RATE_FACTOR = 1.025
 #: walking down from :data:`SHORT_ANCHOR_TF` (by model class name). With alpha on its stall
 #: margin the straight start's iterations rise steeply as tf shortens (12 at 40 s, 17 at 36 s,
 #: 41 at 34 s, 63 at 33 s, 87 at 31 s, 114 at 30 s, more than 250 at 29.5 s), past the first
-#: round's :data:`TRIAL_ITERATIONS` below 34 s; walking down, 30 s took 11 s where it had ended
-#: at its iteration limit after 98 s, and 29.25-29.75 s converge.
-SHORT_TF = {"RigidBodyModel": 35.0}
+#: round's :data:`TRIAL_ITERATIONS` below 34 s; walking down, 30 s takes 0.5 s where it had ended
+#: at its iteration limit after 98 s, and the walk converges down to 28.375 s.
+SHORT_TF = {"RigidBodyModel": RIGID_SHORT_TF}
 SHORT_ANCHOR_TF = {"RigidBodyModel": 40.0}
 
 

@@ -5,10 +5,14 @@ compiled engine); :func:`glidermpc.glider.pullup.solve_pullup` asks it of a buil
 """
 from __future__ import annotations
 
-__all__ = ["keeps_the_cheapest", "several_solves", "SCANNING_STRATEGIES"]
+__all__ = ["keeps_the_cheapest", "several_solves", "walks_down", "SCANNING_STRATEGIES", "RIGID_SHORT_TF"]
 
 #: Strategies that are one start made of many solves (a scan of the pump's timing).
 SCANNING_STRATEGIES = ("pump-arcs", "pump-timing")
+
+#: Below this tf [s] the default strategy walks the rigid body (pump held) down in tf from a
+#: longer anchor (:data:`glidermpc.glider.pullup.SHORT_TF`).
+RIGID_SHORT_TF = 35.0
 
 
 def keeps_the_cheapest(strategy: str, point_mass: bool, pump_rate_bounded: bool, pump_held: bool) -> bool:
@@ -49,3 +53,24 @@ def several_solves(strategy: str, point_mass: bool, pump_rate_bounded: bool, pum
         The pump is held at its constant rate.
     """
     return strategy in SCANNING_STRATEGIES or keeps_the_cheapest(strategy, point_mass, pump_rate_bounded, pump_held)
+
+
+def walks_down(strategy: str, rigid: bool, pump_held: bool, tf: float, battery_rate_bounded: bool) -> bool:
+    """Whether the default strategy walks tf down to the request, one solve a step (the rigid
+    body with its pump held below :data:`RIGID_SHORT_TF`; under a bound on the battery's rate
+    it starts straight instead).
+
+    Parameters
+    ----------
+    strategy : str
+        The strategy's name.
+    rigid : bool
+        The rigid-body model.
+    pump_held : bool
+        The pump is held at its constant rate.
+    tf : float
+        The final time [s].
+    battery_rate_bounded : bool
+        The battery's rate has a finite bound.
+    """
+    return strategy == "auto" and rigid and pump_held and tf < RIGID_SHORT_TF and not battery_rate_bounded

@@ -192,15 +192,15 @@ def _one_shot(args) -> bool:
     starts (--multistart; a point mass whose pump rate is bounded: 40 cc/s, tf = 90 s took
     11.1 s on numpy alone, 3.0 s compiled) or walks tf down (the rigid body, pump held, at
     30 s: 6.1 s on numpy and OSQP, 1.8 s compiled)."""
-    from glidermpc.glider.start_rule import several_solves, walks_down
+    from glidermpc.glider.start_rule import several_solves, starts_walking_down
 
     strategy = "multistart" if getattr(args, "multistart", False) else (getattr(args, "strategy", None) or "auto")
     rigid = getattr(args, "model", "point-mass") == "rigid-body"
     many = several_solves(strategy, not rigid, bool(getattr(args, "pump_max_ccps", None)),
                           getattr(args, "fixed_pump", False))
     tf = getattr(args, "tf", None)
-    many = many or (tf is not None and walks_down(strategy, rigid, not getattr(args, "free_pump", False), tf,
-                                                  bool(getattr(args, "xcm_rate_max_mmps", None))))
+    many = many or (tf is not None and starts_walking_down(
+        strategy, rigid, not getattr(args, "free_pump", False), tf, bool(getattr(args, "xcm_rate_max_mmps", None))))
     return args.command in ONE_SHOT_COMMANDS and getattr(args, "solver", None) != "ipm" and not many
 
 

@@ -49,7 +49,7 @@ CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}
 #:
 #: * ``first``: the first step, as a fraction of tf [-]; ``largest``: the longest [-];
 #: * ``least``: the smallest step, a fraction of tf [-]. Within 0.1 s of the shortest tf (the
-#:   rigid body's lies in 28.30-28.37 s) the cost rises eightfold in 0.06 s: at 0.2 % the walk
+#:   rigid body's lies near 28.37 s) the cost rises eightfold in 0.06 s: at 0.2 % the walk
 #:   stopped at 28.48 s (J = 18), its next step (28.42 s, J = 77) failing; at 0.02 % it walks
 #:   on in steps of 0.01-0.02 s to 28.40 s (J = 147.022, IPOPT's);
 #: * ``quick`` / ``slow``: a step converged within ``quick`` iterations lengthens the next by

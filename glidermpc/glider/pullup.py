@@ -16,7 +16,7 @@ from glidermpc.checks import real
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.glider.models import PointMassModel, RigidBodyModel, WithPosition
 from glidermpc.glider.params import MAX_TF, SLOCUM_REPORT, GliderParams
-from glidermpc.glider.start_rule import RIGID_SHORT_TF, SCANNING_STRATEGIES, keeps_the_cheapest
+from glidermpc.glider.start_rule import RIGID_SHORT_TF, SCANNING_STRATEGIES, keeps_the_cheapest, starts_walking_down
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.glider.export import GliderEdges
 from glidermpc.glider.guesses import GUESS_SHAPES, NEEDS_POINT_MASS, RIGID_GUESS_SHAPES, pump_arc_guess
@@ -681,7 +681,8 @@ def _start_names(problem, strategy, table):
     short = rigid and _short_held(problem)
     if short and battery_bound:
         names.remove("continuation")     # the walk down's 40 s anchor is itself infeasible there
-    elif (problem.tf > LONG_TF[kind] and not battery_bound) or short:
+    elif (problem.tf > LONG_TF[kind] and not battery_bound) or \
+            starts_walking_down(strategy, rigid, held, problem.tf, battery_bound):
         names.remove("continuation")
         names.insert(0, "continuation")
     return names

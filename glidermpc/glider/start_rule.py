@@ -5,7 +5,7 @@ compiled engine); :func:`glidermpc.glider.pullup.solve_pullup` asks it of a buil
 """
 from __future__ import annotations
 
-__all__ = ["keeps_the_cheapest", "several_solves", "walks_down", "SCANNING_STRATEGIES", "RIGID_SHORT_TF"]
+__all__ = ["keeps_the_cheapest", "several_solves", "starts_walking_down", "SCANNING_STRATEGIES", "RIGID_SHORT_TF"]
 
 #: Strategies that are one start made of many solves (a scan of the pump's timing).
 SCANNING_STRATEGIES = ("pump-arcs", "pump-timing")
@@ -55,7 +55,7 @@ def several_solves(strategy: str, point_mass: bool, pump_rate_bounded: bool, pum
     return strategy in SCANNING_STRATEGIES or keeps_the_cheapest(strategy, point_mass, pump_rate_bounded, pump_held)
 
 
-def walks_down(strategy: str, rigid: bool, pump_held: bool, tf: float, battery_rate_bounded: bool) -> bool:
+def starts_walking_down(strategy: str, rigid: bool, pump_held: bool, tf: float, battery_rate_bounded: bool) -> bool:
     """Whether the default strategy walks tf down to the request, one solve a step (the rigid
     body with its pump held below :data:`RIGID_SHORT_TF`; under a bound on the battery's rate
     it starts straight instead).

@@ -352,7 +352,7 @@ class SCPSolver:
         self.transcription = transcription if transcription is not None else MultipleShooting()
         self.disc = discretization if discretization is not None else self.transcription.discretize(problem)
         self.cost = QuadraticCost(self.disc)
-        u_scale = control_scale(problem, guess[1]) if self.settings.scale_controls_to_guess else None
+        u_scale = control_scale(problem, self._checked(guess)[1]) if self.settings.scale_controls_to_guess else None
         self.qp = TrustRegionQP(self.disc, self.cost, self.settings.penalty, second_order=self.settings.second_order,
                                 u_scale=u_scale)
         self.backend = make_backend(solver) if isinstance(solver, str) else solver
@@ -388,8 +388,8 @@ class SCPSolver:
             self.cost.set_reference(self.problem.x_track if x_track is None else x_track, u_track)
         self._begin(guess)
 
-    def _begin(self, guess) -> None:
-        """Check and project ``guess``, reset the run's state, and integrate the starting point."""
+    def _checked(self, guess):
+        """``guess`` as finite states and controls of the discretisation's shapes."""
         X, U = (np.asarray(a, dtype=float) for a in guess)
         disc = self.disc
         if X.shape != (disc.n_nodes, disc.n_x) or U.shape != (disc.n_unodes, disc.n_u):
@@ -397,6 +397,12 @@ class SCPSolver:
                              f"of shape {(disc.n_unodes, disc.n_u)}, got {X.shape} and {U.shape}")
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             raise ValueError("guess must be finite")
+        return X, U
+
+    def _begin(self, guess) -> None:
+        """Check and project ``guess``, reset the run's state, and integrate the starting point."""
+        X, U = self._checked(guess)
+        disc = self.disc
         self.z = self.qp.project(disc.pack(X, U))
         Xp = disc.unpack(self.z)[0]
         model = self.problem.model

@@ -69,10 +69,14 @@ def test_rejected_steps_do_not_pass_for_a_stall():
 def test_an_infeasible_request_is_called_so_after_the_weights_are_raised_tenfold():
     """A 5 cc/s pump cannot do the report's pull-up in 30 s: at the first stationary point whose
     defects are not met the weights are raised tenfold (on top of the step's own update), and
-    only when that no longer shrinks the violation is the request called infeasible."""
-    r = solve_pullup(report_problem(tf=30.0, pump_max=U_from_pump_rate_ccps(5.0)))
-    assert r.status == "infeasible" and "least violation" in r.message
-    ratios = [b.penalty / a.penalty for a, b in zip(r.history, r.history[1:])]
+    only when that no longer shrinks the violation is the request called infeasible (the SCP
+    alone: ``solve_pullup`` decides this one from the pump's rate limit before any solve)."""
+    problem = report_problem(tf=30.0, pump_max=U_from_pump_rate_ccps(5.0))
+    disc = MultipleShooting().discretize(problem)
+    s = SCPSolver(problem, guess_for_shape("dive-then-climb", disc), discretization=disc)
+    s.run()
+    assert s.status.value == "infeasible" and "least violation" in s.message
+    ratios = [b.penalty / a.penalty for a, b in zip(s.history, s.history[1:])]
     assert max(ratios) >= 10.0
 
 

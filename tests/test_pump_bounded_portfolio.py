@@ -224,15 +224,13 @@ def test_freeing_a_pump_the_problem_holds_is_refused(capsys, tmp_path):
 
 
 def test_the_pump_timing_search_at_and_below_the_rate_limit():
-    # below the 30.77 s a 40 cc/s pump needs there is no timing: the start says so, and the
-    # shaped start finds the request infeasible; just above it there is one timing, flat out
+    # below the 30.77 s a 40 cc/s pump needs there is no timing, and the request is infeasible
+    # before any start runs; just above it there is one timing, flat out
     from glidermpc.glider.pullup import rate_limit_time
 
     p = report_problem(tf=25.0, pump_max=U_from_pump_rate_ccps(40.0))
-    r = solve_pullup(p, fly_out=False)
-    timing = next(a for a in r.attempts if a.start == "pump-timing")
-    assert timing.status == "guess_failed" and "shorter than the 30.77 s" in timing.message
-    assert r.status == "infeasible"
+    r = solve_pullup(p, strategy="pump-timing", fly_out=False)
+    assert r.status == "infeasible" and "shorter than the 30.77 s" in r.message and r.iterations == 0
     tf = rate_limit_time(p) * (1 + 1e-5)
     r = solve_pullup(report_problem(tf=tf, pump_max=U_from_pump_rate_ccps(40.0)))
     assert r.status == "converged"

@@ -398,11 +398,13 @@ SLOCUM_RATE_IPOPT = {101.5: 2.01991973e-5, 102.0: 1.84581991e-5}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("tf", [30.0, 101.0])
-def test_under_a_slocum_battery_speed_the_rigid_body_is_infeasible_where_ipopt_says_so(tf):
+@pytest.mark.parametrize("tf, why", [(30.0, "shorter than the 37.37 s that Xcm needs"), (101.0, "least violation")])
+def test_under_a_slocum_battery_speed_the_rigid_body_is_infeasible_where_ipopt_says_so(tf, why):
+    # below 37.37 s the battery cannot cover Xcm's change at all (decided before any solve);
+    # above, the SCP finds the least violation
     r = solve_pullup(rigid_body_problem(tf=tf, xcm_rate_max=SLOCUM_XCM_RATE), fly_out=False)
     assert r.status == "infeasible", r.message
-    assert "least violation" in r.message
+    assert why in r.message
 
 
 @pytest.mark.slow

@@ -25,7 +25,7 @@ from glidermpc.ocp.result import Result
 from glidermpc.ocp.scp import SCPSettings, SCPSolver
 from glidermpc.ocp.status import Status
 
-__all__ = ["report_problem", "solve_pullup", "check_strategy", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time",
+__all__ = ["report_problem", "solve_pullup", "check_strategy", "ActuatorSizing", "point_mass_solution", "shortest_feasible_tf", "rate_limit_time", "rate_limits", "RateLimit",
            "STRATEGIES", "RIGID_STRATEGIES", "PUMP_BOUNDED_STARTS", "REPORT_BC", "RIGID_SCP_DEFAULTS",
            "PUMP_BOUNDED_SCP_DEFAULTS", "default_settings", "HELD_START_MARGIN", "HELD_PUMP_ITERATIONS",
            "guess_for_shape", "LONG_TF", "ANCHOR_TF", "SHORT_TF", "SHORT_ANCHOR_TF", "ANCHOR_RATE_FACTOR", "anchor_tf", "branches", "MAX_TF", "BC_RANGES", "Attempt",
@@ -832,6 +832,10 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         names = _start_names(problem, strategy, table)
     else:
         raise ValueError("solve_pullup needs a guess for this model; pass guess=(X, U)")
+    # an actuator too slow for tf is infeasible whatever the start: one start, no iteration
+    too_short = next((r for r in rate_limits(problem) if problem.tf < r.seconds * (1.0 - 1e-9)), None)
+    if too_short is not None and guess is None:
+        names = ["straight"]
     kind = type(problem.model).__name__
     multistart = guess is None and _keeps_the_cheapest(problem, strategy)
     # the default gives up a running start once it could not reach the best converged one;
@@ -1099,7 +1103,11 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         t_a = time.perf_counter()
         steps = []
         try:
-            if name == "user":
+            if too_short is not None:
+                s = SCPSolver(problem, guess if name == "user" else shape_guess(name, disc), transcription=transcription,
+                              solver=solver, settings=settings, discretization=disc)
+                s.stop(Status.INFEASIBLE, too_short.verdict(problem.tf))
+            elif name == "user":
                 s = run(problem, transcription, disc, guess)
             elif name == "continuation":
                 s, steps = continuation_start(budget, pause)
@@ -1193,6 +1201,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
     sched = solvers[id(chosen)].result(chosen.start, attempts)   # its own copy: flown out, refined
     if not conv:
         sched.message += _walk_reach(attempts, problem.tf)
+    if too_short is not None:
+        sched.violation = too_short.shortfall(problem.tf)
     sched.counters["branches"] = found
     if len(found) > 1:
         sched.message += ("; " + str(len(found)) + " branches: " +
@@ -1383,8 +1393,74 @@ def _refine(sched, problem, transcription, run, tol, progress):
     return cur
 
 
+@dataclass(frozen=True)
+class RateLimit:
+    """A state that only integrates one control with a bounded rate (dW/dt = UW, dXcm/dt = UX:
+    the pump and the battery), and the least time its change from x0 to xf takes.
+
+    Attributes
+    ----------
+    state, control : str
+        Their names.
+    change : float
+        The change the end box leaves the state to make [the state's unit], >= 0.
+    rate : float
+        The control's bound in the direction of that change [the control's unit], > 0.
+    seconds : float
+        ``change / rate`` [s].
+    unit, rate_unit : str
+        The state's unit and the control's.
+    """
+
+    state: str
+    control: str
+    change: float
+    rate: float
+    seconds: float
+    unit: str
+    rate_unit: str
+
+    def shortfall(self, tf: float) -> dict:
+        """The least violation at ``tf`` [s], in the shape of ``Result.violation``: at its bound
+        the state still misses its end box by ``change - rate * tf`` at tf."""
+        return {"state": self.state, "unit": self.unit, "t": float(tf),
+                "value": max(self.change - self.rate * float(tf), 0.0)}
+
+    def verdict(self, tf: float) -> str:
+        """Why a final time ``tf`` [s] shorter than :attr:`seconds` is infeasible, in one line."""
+        return (f"infeasible: tf = {tf:g} s is shorter than the {self.seconds:.4g} s that {self.state} needs to "
+                f"change by {self.change:.4g} {self.unit} with |{self.control}| at most {self.rate:.4g} "
+                f"{self.rate_unit} (decided before any solve)")
+
+
+def rate_limits(problem: OptimalControlProblem) -> list:
+    """The problem's :class:`RateLimit` s, one per state that integrates a rate-bounded control.
+
+    Parameters
+    ----------
+    problem : OptimalControlProblem
+        The problem; its ``u_lo``/``u_hi`` hold the rate limits.
+    """
+    model = problem.model
+    A, B = model.jacobians(problem.x0, np.zeros(model.n_u))
+    tol = np.asarray(problem.xf_tol, float)
+    out = []
+    for j in range(model.n_u):
+        for i in np.flatnonzero(B[:, j]):
+            if not (B[i, j] == 1.0 and np.count_nonzero(B[i]) == 1 and not np.any(A[i])):
+                continue
+            delta = float(problem.xf[i] - problem.x0[i])
+            rate = float(problem.u_hi[j] if delta > 0 else -problem.u_lo[j])
+            change = max(abs(delta) - float(tol[i]), 0.0)
+            if np.isfinite(rate) and rate > 0:
+                out.append(RateLimit(model.state_names[i], model.control_names[j], change, rate, change / rate,
+                                     model.state_units[i], model.control_units[j]))
+    return out
+
+
 def rate_limit_time(problem: OptimalControlProblem) -> float:
-    """A lower bound on tf from the actuators' rate limits [s].
+    """A lower bound on tf from the actuators' rate limits [s]: the longest of
+    :func:`rate_limits` (0 without one).
 
     A state that only integrates one control (dW/dt = UW, dXcm/dt = UX: the pump and the
     battery) cannot cover its change from x0 to xf faster than that control's bound allows.
@@ -1394,17 +1470,7 @@ def rate_limit_time(problem: OptimalControlProblem) -> float:
     problem : OptimalControlProblem
         The problem; its ``u_lo``/``u_hi`` hold the rate limits.
     """
-    model = problem.model
-    u0 = np.zeros(model.n_u)
-    A, B = model.jacobians(problem.x0, u0)
-    bound = 0.0
-    for j in range(model.n_u):
-        rate = min(abs(problem.u_lo[j]), abs(problem.u_hi[j]))
-        for i in np.flatnonzero(B[:, j]):
-            integrator = B[i, j] == 1.0 and np.count_nonzero(B[i]) == 1 and not np.any(A[i])
-            if integrator and np.isfinite(rate) and rate > 0:
-                bound = max(bound, abs(problem.xf[i] - problem.x0[i]) / rate)
-    return float(bound)
+    return float(max((r.seconds for r in rate_limits(problem)), default=0.0))
 
 
 @dataclass

@@ -744,6 +744,23 @@ class SCPSolver:
                 "t": t_k, "value": float(raw[k, i]),
                 "max_by_state": {n: float(raw[:, j].max()) for j, n in enumerate(model.state_names)}}
 
+    def stop(self, status: Status, message: str) -> None:
+        """End a running solve at its current iterate with a verdict drawn outside the loop (a
+        check on the problem that needs no iteration, say).
+
+        Parameters
+        ----------
+        status : Status
+            The verdict, not RUNNING.
+        message : str
+            Why, in one line.
+        """
+        if self.status is not Status.RUNNING:
+            raise RuntimeError(f"the solver has finished ({self.status.value})")
+        if status is Status.RUNNING:
+            raise ValueError("status must be a verdict, not running")
+        self._finish(status, message)
+
     def run(self) -> Status:
         """Step until the loop ends; returns the final status."""
         while self.status is Status.RUNNING:

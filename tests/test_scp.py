@@ -320,3 +320,21 @@ def test_a_control_scale_needs_controls_of_the_problems_shape():
     disc = MultipleShooting().discretize(problem)
     with pytest.raises(ValueError, match="u_scale must be 2 finite typical magnitudes > 0"):
         TrustRegionQP(disc, QuadraticCost(disc), 100.0, u_scale=[0.02, 0.0])
+
+
+def test_a_solve_is_stopped_only_while_running_and_only_with_a_verdict():
+    from glidermpc.ocp.scp import SCPSolver
+    from glidermpc.ocp.status import Status
+    from glidermpc.glider.pullup import guess_for_shape
+
+    problem = report_problem()
+    disc = MultipleShooting().discretize(problem)
+    s = SCPSolver(problem, guess_for_shape("dive-then-climb", disc), discretization=disc)
+    with pytest.raises(ValueError, match="status must be a verdict"):
+        s.stop(Status.RUNNING, "still going")
+    s.stop(Status.INFEASIBLE, "decided elsewhere")
+    assert s.status is Status.INFEASIBLE and s.message == "decided elsewhere" and s.counters.iterations == 0
+    with pytest.raises(RuntimeError, match="has finished"):
+        s.stop(Status.CONVERGED, "again")
+    with pytest.raises(RuntimeError, match="has finished"):
+        s.step()

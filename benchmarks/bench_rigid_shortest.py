@@ -1,6 +1,6 @@
 """The rigid body near its shortest tf: the default call against IPOPT walking tf down (#15)
 
-    python benchmarks/bench_rigid_shortest.py [--tf 33 32 31 30.5 30 29.75 29.5 29.25 29]
+    python benchmarks/bench_rigid_shortest.py [--tf 33 32 31 30 29.5 29.25 29 28.75 28.5 28.4 28.38]
         [--xcm-rate-max-mmps R] [--peer-only]
 
 The report's rigid body with its pump held and the angle of attack within the stall margin
@@ -60,7 +60,7 @@ class PeerSolution:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tf", type=TF_S, nargs="+", default=[33.0, 32.0, 31.0, 30.5, 30.0, 29.75, 29.5, 29.25, 29.0],
+    ap.add_argument("--tf", type=TF_S, nargs="+", default=[33.0, 32.0, 31.0, 30.0, 29.5, 29.25, 29.0, 28.75, 28.5, 28.4, 28.38],
                     help="final times [s], solved longest first")
     ap.add_argument("--xcm-rate-max-mmps", type=XCM_RATE_MMPS, default=None, help="bound on |dXcm/dt| [mm/s]")
     ap.add_argument("--peer-only", action="store_true", help="IPOPT alone (no default calls)")

@@ -68,7 +68,8 @@ CONTINUATION_DEFAULTS = {"ratio": {"PointMassModel": 2.0, "RigidBodyModel": 3.0}
 #:   the shortest tf their speed: 29.25 s took 25 s at 0.5, 73 s at 0.1 and 115 s at 0.01;
 #: * ``extrapolate``: the longest secant, in steps of the last two optima's spacing [-]; beyond
 #:   it the guess is the last optimum stretched;
-#: * ``steps``: the most steps of one walk [-] (29.25 s takes 9-11).
+#: * ``steps``: the most steps of one walk [-] (29.25 s takes 9-11, 28.375 s 35: 0.005 s above
+#:   the shortest tf, the cost a million times the anchor's).
 DESCENT_DEFAULTS = {"RigidBodyModel": {"first": 0.08, "largest": 0.5, "least": 0.0002, "quick": 12, "slow": 30,
                                        "grow": 1.5, "rise": 1.5, "carry": 3.0, "carry_max": 0.5,
                                        "extrapolate": 2.0, "steps": 40}}

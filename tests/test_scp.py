@@ -338,3 +338,12 @@ def test_a_solve_is_stopped_only_while_running_and_only_with_a_verdict():
         s.stop(Status.CONVERGED, "again")
     with pytest.raises(RuntimeError, match="has finished"):
         s.step()
+
+
+@pytest.mark.parametrize("flag", ["verbose", "second_order", "second_order_correction", "scale_controls_to_guess"])
+def test_a_switch_of_the_settings_takes_only_true_or_false(flag):
+    from glidermpc.ocp.scp import SCPSettings
+
+    with pytest.raises(ValueError, match=f"SCPSettings.{flag} must be True or False, got 'yes'"):
+        SCPSettings(**{flag: "yes"})
+    assert getattr(SCPSettings(**{flag: True}), flag) is True

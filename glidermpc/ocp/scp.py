@@ -160,6 +160,8 @@ class SCPSettings:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("verbose", "second_order", "second_order_correction", "scale_controls_to_guess"):
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"SCPSettings.{f.name} must be True or False, got {v!r}")
                 continue
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"SCPSettings.{f.name} must be finite and > 0, got {v!r}")

@@ -876,7 +876,8 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         if abs(math.log(problem.tf / anchor)) < 1e-9:
             raise RuntimeError("continuation needs a tf other than the anchor's")
         d = cont.CONTINUATION_DEFAULTS
-        if cont.walks_down(problem, anchor):
+        down = cont.walks_down(problem, anchor)
+        if down:
             anchor_problem = cont.problem_on_own_grid(problem, anchor)     # as the walk down runs
         else:
             anchor_problem = cont.problem_at_tf(problem, anchor, N=d["N"])
@@ -912,7 +913,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
             return run(problem, transcription, disc, g_(disc), budget, pause, penalty=penalty)
 
         s, steps = cont.continue_in_tf(problem, sa.result(first), steps_run, final, progress=progress,
-                                       max_substep=transcription.max_substep if cont.walks_down(problem, anchor) else None,
+                                       max_substep=transcription.max_substep if down else None,
                                        start_weight=float(np.max(sa.qp.weights)), penalty_max=settings.penalty_max)
         steps.insert(0, {"tf": anchor, "N": anchor_problem.N, "status": sa.status.value,
                          "cost": float(sa.cost.value(sa.z)), "iterations": sa.counters.iterations,
@@ -981,10 +982,7 @@ def solve_pullup(problem: OptimalControlProblem, strategy: str = "auto", guess=N
         own length (:data:`PUMP_TIMING_CLIMB`), the :data:`PUMP_TIMING_KEPT` cheapest stretched
         in their climb to tf and solved to their end on the problem's grid (``pause`` aside: the
         two are compared converged); the cheaper."""
-        arc = rate_limit_time(problem)
-        if problem.tf < arc:
-            raise RuntimeError(f"tf = {problem.tf:g} s is shorter than the {arc:.4g} s the pump needs at its rate: "
-                               f"no pump timing to scan")
+        arc = rate_limit_time(problem)        # solve_pullup has refused a tf shorter than this
         tf_ref = min(problem.tf, arc + PUMP_TIMING_CLIMB)
         coarse, tr, cd = coarse_grid(tf_ref)
         ranked, steps = [], []

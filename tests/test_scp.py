@@ -313,13 +313,14 @@ def test_a_control_scale_needs_controls_of_the_problems_shape():
     from glidermpc.ocp.scp import control_scale
 
     problem = report_problem()
-    with pytest.raises(ValueError, match=r"U must be finite controls of shape \(nodes, 2\)"):
-        control_scale(problem, np.zeros((problem.N + 1, 3)))
-    with pytest.raises(ValueError, match="U must be finite"):
-        control_scale(problem, np.full((problem.N + 1, 2), np.nan))
+    for bad in (np.zeros((problem.N + 1, 3)), np.full((problem.N + 1, 2), np.nan),
+                np.full((problem.N + 1, 2), -np.inf), np.full((problem.N + 1, 2), 1e300)):
+        with pytest.raises(ValueError, match=r"U must be controls of shape \(nodes, 2\), each of magnitude at most 1e\+100"):
+            control_scale(problem, bad)
     disc = MultipleShooting().discretize(problem)
-    with pytest.raises(ValueError, match="u_scale must be 2 finite typical magnitudes > 0"):
-        TrustRegionQP(disc, QuadraticCost(disc), 100.0, u_scale=[0.02, 0.0])
+    for bad in ([0.02, 0.0], [0.02, -1.0], [np.nan, 0.02], [1e300, 0.02], [0.02]):
+        with pytest.raises(ValueError, match=r"u_scale must be 2 typical magnitudes in \(0, 1e\+100\]"):
+            TrustRegionQP(disc, QuadraticCost(disc), 100.0, u_scale=bad)
 
 
 def test_a_solve_is_stopped_only_while_running_and_only_with_a_verdict():

@@ -16,6 +16,7 @@ from glidermpc.ocp.cost import QuadraticCost
 from glidermpc.ocp.shooting import MultipleShooting
 from glidermpc.ocp.problem import OptimalControlProblem
 from glidermpc.ocp.qp import TrustRegionQP, make_backend
+from glidermpc.ocp.qp.assemble import MAX_CONTROL_SCALE
 from glidermpc.ocp.status import Status
 
 __all__ = ["SCPSettings", "SCPSolver", "control_scale", "IterationRecord", "ITERATION_COLUMNS",
@@ -222,8 +223,9 @@ def control_scale(problem: OptimalControlProblem, U) -> np.ndarray:
     """
     base = np.asarray(problem.model.u_scale, float)
     U = np.asarray(U, float)
-    if U.ndim != 2 or U.shape[1] != base.size or not np.all(np.isfinite(U)):
-        raise ValueError(f"U must be finite controls of shape (nodes, {base.size}), got shape {U.shape}")
+    if U.ndim != 2 or U.shape[1] != base.size or not np.all(np.abs(U) <= MAX_CONTROL_SCALE):
+        raise ValueError(f"U must be controls of shape (nodes, {base.size}), each of magnitude at most "
+                         f"{MAX_CONTROL_SCALE:g}, got shape {U.shape}")
     scale = base.copy()
     free = list(problem.free_controls)
     scale[free] = np.maximum(base[free], np.sqrt(np.mean(U[:, free] ** 2, axis=0)))

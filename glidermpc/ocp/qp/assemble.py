@@ -50,6 +50,10 @@ GAUSS_NEWTON_WEIGHT = 10.0
 #: its iteration limit after 35 s; with 1e10 it converges (87 iterations) to IPOPT's optimum.
 GAUSS_NEWTON_WEIGHT_MAX = 1e10
 
+#: Largest typical magnitude of a control the QP takes [its unit]: the cost's curvature goes as
+#: its square, which must stay finite.
+MAX_CONTROL_SCALE = 1e100
+
 
 @dataclass
 class QPData:
@@ -219,8 +223,9 @@ class TrustRegionQP:
         self.n_z, self.n_c = nz, nc
         self.n_var = nz + 2 * nc
         u_scale = model.u_scale if u_scale is None else np.asarray(u_scale, float)
-        if u_scale.shape != (disc.n_u,) or not np.all(np.isfinite(u_scale)) or np.any(u_scale <= 0):
-            raise ValueError(f"u_scale must be {disc.n_u} finite typical magnitudes > 0, got {u_scale!r}")
+        if u_scale.shape != (disc.n_u,) or not np.all((u_scale > 0) & (u_scale <= MAX_CONTROL_SCALE)):
+            raise ValueError(f"u_scale must be {disc.n_u} typical magnitudes in (0, {MAX_CONTROL_SCALE:g}], "
+                             f"got {u_scale!r}")
         self.z_scale = disc.pack(np.broadcast_to(model.x_scale, (disc.n_nodes, disc.n_x)),
                                  np.broadcast_to(u_scale, (disc.n_unodes, disc.n_u)))
         self.c_scale = disc.constraint_scale
